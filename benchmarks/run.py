@@ -30,8 +30,8 @@ STEPS_PER_S_TARGET = 66_000  # 2000x real time at dt = 0.03 s
 
 def in_process(repeats: int = 5) -> dict[str, object]:
     """The seed's sine mission (300 s, 10,000 steps), ROPOS, QV, best of `repeats`."""
+    from analysis.trajectories import PAPER_TRAJECTORIES
     from autopilot.param_table import controller_for
-    from groundstation.trajectories import PAPER_TRAJECTORIES
     from sitl.current import CurrentField
     from sitl.plant import Plant, initial_state
     from studies.closed_loop import simulate_closed_loop

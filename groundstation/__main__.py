@@ -38,6 +38,7 @@ from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
 
+from analysis.summary import INPUTS, format_table, summarize
 from groundstation.client import GroundStationError, VehicleConnection
 from groundstation.fleet import DEMO_SCENARIOS, fly_local_fleet, parse_fleet_spec, run_fleet
 from groundstation.interrupts import RunInterrupted, interruptible
@@ -51,9 +52,9 @@ from groundstation.recording import (
     RecordingData,
     check_live_viewer,
     read_recording,
+    signal,
 )
 from groundstation.session import print_progress, run_mission
-from groundstation.summary import INPUTS, format_table, summarize
 from wire.cli import host_port, instance_api_port, instance_number, instance_system_id
 from wire.modes import CONTROLLERS
 from wire.signing import Signing
@@ -161,10 +162,10 @@ def _summary_of(data: RecordingData, path: Path) -> dict[str, object]:
     if not info:
         raise GroundStationError(f"{path}: no run/info in the recording (not ours?)")
     try:
-        series = data.values_of(INPUTS)
+        series = data.values_of([signal(p) for p in INPUTS])
     except MissingSignalsError as exc:
         raise GroundStationError(f"{path}: {exc}") from None
-    steps = data.scalars[INPUTS[0].path].step
+    steps = data.scalars[INPUTS[0]].step
     t_s = (steps - steps[0]) * float(info["dt_s"])
     info["rrd"] = str(path)
     # the mission's step count as recorded (lost samples are gaps), else what is there

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.trajectories import PAPER_TRAJECTORIES
+from analysis.trajectories import PAPER_TRAJECTORIES
 from wire.codec import mavlink
 from wire.errors import MissionItemError, WireError
 from wire.geo import GeoOrigin, to_dege7

@@ -4,7 +4,7 @@ set beside the measured ones in one table a 100-column terminal shows whole.
 Conditions as docs/theory.md reads them: each vehicle file's start, l, s_f and limits; current
 [0.05, -0.08] m/s; dt 0.03 s, BS3; QV gains (4, 1, 0.25) with eq. (42); CL gains (50, 5, 0.5).
 The paper's "converged" times are read off its figures ("about 40 s"), so they are approximate.
-Everything measured comes from the runs' summaries (groundstation.summary).
+Everything measured comes from the runs' summaries (analysis.summary).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-from groundstation.summary import NOT_SETTLED
+from analysis.summary import NOT_SETTLED
 
 SCENARIOS = [(v, t, c) for v in ("ropos", "xx-auv") for t in ("linear", "sine")
              for c in ("qv", "cl")]

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.summary import INPUTS, summarize
 from groundstation.client import GroundStationError, VehicleConnection
 from groundstation.interrupts import RunInterrupted, interruptible, uninterrupted
 from groundstation.recording import Recorder
@@ -33,7 +34,6 @@ from groundstation.recording.signal_table import (
     scalar_values,
 )
 from groundstation.statustext import TextJoiner
-from groundstation.summary import INPUTS, summarize
 from wire.codec import MavlinkMessage, decode_char_field, mavlink
 from wire.geo import DEGE7, GeoOrigin
 from wire.messages import DT_NAME
@@ -100,7 +100,7 @@ class MissionRun:
         # hold 32): a long mission's memory grows with it no faster than it must
         self.t_s = array("d")  # mission time of each recorded step
         self.steps = array("q")
-        self.inputs: dict[str, array] = {s.path: array("d") for s in INPUTS}
+        self.inputs: dict[str, array] = {path: array("d") for path in INPUTS}
         # why the vehicle cannot fly on (SITL lost): its CRITICAL text, and when its HEARTBEAT
         # first said MAV_STATE_CRITICAL (the text may come just after it)
         self.critical: str | None = None

@@ -12,7 +12,7 @@ run faster by `speed_scale`: p_d(s t), same duration). `reference_run` is that o
 (`_constants`, read from the very objects the one-at-a-time path builds, so a value the autopilot
 would refuse is refused here too), the reference is evaluated for every step once, and the state
 lives in registers over the whole mission. The summary metrics are accumulated on the fly with the
-definitions of `groundstation.metrics` / `groundstation.summary` (settle time = the last time the
+definitions of `analysis.metrics` / `analysis.summary` (settle time = the last time the
 hand-point error is outside the band, NaN when still outside at the end: the summary's "not
 settled"); full per-step logs are kept only when asked for (`log=True`).
 
@@ -31,12 +31,12 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from analysis.metrics import SETTLE_BAND_M, WIDE_SETTLE_BAND_M
+from analysis.summary import INPUTS, summarize
+from analysis.trajectories import PAPER_TRAJECTORIES, ReferenceFn
 from autopilot.controller import TrackingController, diagonal_model
 from autopilot.param_table import controller_for, gain_values
 from autopilot.tracking import PAPER_GAINS, Gains
-from groundstation.metrics import SETTLE_BAND_M, WIDE_SETTLE_BAND_M
-from groundstation.summary import INPUTS, summarize
-from groundstation.trajectories import PAPER_TRAJECTORIES, ReferenceFn
 from sitl.current import CurrentField, GaussMarkovParams
 from sitl.plant import Plant, initial_state
 from studies.closed_loop import ClosedLoopResult, simulate_closed_loop
@@ -127,7 +127,7 @@ def reference_run(sc: Scenario, dt_s: float = DT_S) -> tuple[TrackingController,
 
 def reference_summary(controller: TrackingController, res: ClosedLoopResult,
                       dt_s: float = DT_S) -> dict[str, object]:
-    """`groundstation.summary.summarize` of a one-at-a-time run (what `groundstation run` would
+    """`analysis.summary.summarize` of a one-at-a-time run (what `groundstation run` would
     print for it, less the float32 rounding of the telemetry link), and its saturation fraction."""
     diags = [controller.diagnostics(x[2], x[3:6]) for x in res.x]
     cols = {
@@ -141,7 +141,7 @@ def reference_summary(controller: TrackingController, res: ClosedLoopResult,
         "estimate/current/x": res.current_estimate[:, 0],
         "estimate/current/y": res.current_estimate[:, 1],
     }
-    assert {s.path for s in INPUTS} <= set(cols)
+    assert set(INPUTS) <= set(cols)
     info = {"vehicle": "", "trajectory": "", "controller": controller.law,
             "steps": len(res.t_s), "dt_s": dt_s, "wall_time_s": 0.0, "N": controller.qv.N,
             "Y23": controller.qv.Y23, "Yinv_norm": controller.qv.coupling_index, "rrd": ""}
@@ -552,7 +552,7 @@ class BatchLogs:
 
 @dataclass(frozen=True)
 class BatchResult:
-    """The summary metrics per scenario (names as `groundstation.summary`'s keys), the final
+    """The summary metrics per scenario (names as `analysis.summary`'s keys), the final
     states, and the per-step logs when asked for."""
 
     metrics: dict[str, np.ndarray]
@@ -572,7 +572,7 @@ METRIC_COLUMNS = (
 
 
 def _settle(last_out: np.ndarray, steps: int, dt_s: float) -> np.ndarray:
-    """groundstation.metrics.settle_time_s from the last step outside the band: 0 if never,
+    """analysis.metrics.settle_time_s from the last step outside the band: 0 if never,
     NaN (not settled) if the last sample is outside, else that sample's time."""
     t = last_out * dt_s
     t[last_out < 0] = 0.0

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from analysis.trajectories import ReferenceFn
 from autopilot.controller import TrackingController
 from autopilot.qv import kinetic_energies_J, quasi_velocities, velocity_deformation
 from autopilot.tracking import ref_floats
-from groundstation.trajectories import ReferenceFn
 from sitl.current import CurrentField
 from sitl.plant import Plant
 

@@ -6,7 +6,7 @@ once (atomically), so an interrupted sweep resumes: a rerun with the same spec s
 that are there and gives the same table. DIR then holds
 
     results.parquet (or results.csv with --format csv)  one row per scenario: its parameters and
-                                                        the summary metrics (groundstation.summary's
+                                                        the summary metrics (analysis.summary's
                                                         definitions; NaN settle time = not settled)
     sweep.rrd                                           a Rerun recording with its layout
     sweep.json                                          the spec's hash, counts, the ranking

@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from analysis.trajectories import PAPER_TRAJECTORIES
 from autopilot.tracking import PAPER_GAINS, Gains
-from groundstation.trajectories import PAPER_TRAJECTORIES
 from sitl.current import GaussMarkovParams
 from studies.batch import MODELS, Scenario, _vehicle_file
 from wire.errors import VehicleFileError

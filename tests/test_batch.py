@@ -2,7 +2,7 @@
 
 The reference is `studies.closed_loop.simulate_closed_loop` with `sitl.plant.Plant`,
 `autopilot.param_table.controller_for` and `sitl.current.CurrentField`, summarised by
-`groundstation.summary.summarize`: an independent implementation (numpy objects, step by step)
+`analysis.summary.summarize`: an independent implementation (numpy objects, step by step)
 of the same mathematics. Tolerance 1e-9, relative to each signal's scale.
 """
 
@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
+from analysis.trajectories import sine_reference
 from autopilot.mavlink.params import ParamRangeError
 from autopilot.tracking import PAPER_GAINS, Gains
-from groundstation.trajectories import sine_reference
 from sitl.current import GaussMarkovParams
 from studies.batch import (
     METRIC_COLUMNS,

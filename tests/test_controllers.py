@@ -139,8 +139,8 @@ def test_hand_point_behind_pivot_is_refused() -> None:
 def test_the_trajectory_tables_are_the_references(name: str) -> None:
     """A PaperTrajectory's table (many times at once) is its reference at each time, and the
     closed loop fed from it is the closed loop fed by the function."""
+    from analysis.trajectories import PAPER_TRAJECTORIES
     from autopilot.param_table import controller_for
-    from groundstation.trajectories import PAPER_TRAJECTORIES
     from sitl.current import CurrentField
     from sitl.plant import Plant, initial_state
     from studies.closed_loop import simulate_closed_loop

@@ -19,19 +19,19 @@ import numpy as np
 import psutil
 import pytest
 
+from analysis.metrics import settle_time_s
+from analysis.summary import SUMMARY_KEYS
 from autopilot.__main__ import API_PORT, DEFAULT_GCS, build_parser
 from autopilot.controller import TrackingController, diagonal_model
 from autopilot.tracking import PAPER_GAINS
 from groundstation.client import VehicleConnection
 from groundstation.interrupts import RunInterrupted
 from groundstation.local import fly
-from groundstation.metrics import settle_time_s
 from groundstation.missions import save_wpl, trajectory_items
 from groundstation.paper import paper_table
 from groundstation.processes import sitl_and_autopilot
 from groundstation.recording import read_recording
 from groundstation.session import run_mission
-from groundstation.summary import SUMMARY_KEYS
 from sitl.current import CurrentField, GaussMarkovParams
 from tests.helpers import controller, in_process
 from tests.process_helpers import read_port, spawned, start_autopilot, start_sitl

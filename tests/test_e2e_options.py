@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from analysis.metrics import settle_time_s
 from groundstation.local import fly
-from groundstation.metrics import settle_time_s
 from groundstation.recording import read_recording
 from tests.helpers import controller, in_process
 

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from analysis.summary import NOT_SETTLED, SUMMARY_KEYS
 from groundstation.client import VehicleConnection
 from groundstation.missions import trajectory_items
 from groundstation.paper import paper_table
 from groundstation.processes import sitl_and_autopilot
 from groundstation.recording import RecordingData, read_recording
 from groundstation.session import run_mission
-from groundstation.summary import NOT_SETTLED, SUMMARY_KEYS
 from tests.live_viewer import rerun_receiver, wait_for
 
 ROOT = Path(__file__).resolve().parent.parent

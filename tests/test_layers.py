@@ -1,11 +1,13 @@
 """The layers are the architecture: which package may import what (read from the source).
 
     groundstation      studies (top: tests, benchmarks, batch)
-          |         /     |      \\
-          |    sitl   autopilot   |
-          |       \\     /         |
-           ------- wire ----------
+          |     \\      /     |      \\
+          |     analysis  sitl  autopilot
+          |        |       \\     /
+           -------------- wire
 
+`analysis` (the seed's trajectories, metrics, the run summary) serves the ground station and the
+studies and stands on `wire` alone.
 `sitl` and `autopilot` are peers that know each other only through `wire`; the ground station
 reaches the vehicle only through MAVLink (it starts the processes, it shares the encoding).
 """
@@ -21,9 +23,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # what each package may not import (a prefix matches the module and its submodules)
 FORBIDDEN = {
-    "wire": ("sitl", "autopilot", "groundstation", "studies"),
-    "sitl": ("autopilot", "groundstation", "studies"),
-    "autopilot": ("sitl", "groundstation", "studies"),
+    "wire": ("analysis", "sitl", "autopilot", "groundstation", "studies"),
+    "analysis": ("sitl", "autopilot", "groundstation", "studies"),
+    "sitl": ("analysis", "autopilot", "groundstation", "studies"),
+    "autopilot": ("analysis", "sitl", "groundstation", "studies"),
     "groundstation": ("sitl", "autopilot", "studies"),
 }
 

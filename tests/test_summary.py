@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.metrics import settle_time_s
+from analysis.metrics import settle_time_s
+from analysis.summary import INPUTS, NOT_SETTLED, SUMMARY_KEYS, format_table, summarize
 from groundstation.paper import paper_json, paper_table
-from groundstation.summary import INPUTS, NOT_SETTLED, SUMMARY_KEYS, format_table, summarize
 from tests.helpers import controller, in_process
 
 T = np.arange(1001) * 0.01  # 0 .. 10 s
@@ -63,7 +63,7 @@ INFO = {"vehicle": "ropos", "trajectory": "linear", "controller": "qv", "steps":
 
 def _series(error_x: np.ndarray) -> dict[str, np.ndarray]:
     """Inputs with plain means: qv/K1 = 1 J, ned_reading/K1 = t (mean 5 J), ... ."""
-    series = {s.path: np.zeros_like(T) for s in INPUTS}
+    series = {path: np.zeros_like(T) for path in INPUTS}
     series["errors/position/x"] = error_x
     series["qv/K1"] = np.ones_like(T)
     series["qv/K3"] = np.full_like(T, 3.0)
@@ -107,3 +107,10 @@ def test_absurdly_small_gains_do_not_converge_in_process() -> None:
     assert ref.hand_error_m[-1] > 1.0  # far from converged at the end
     assert settle_time_s(ref.t_s, ref.hand_error_m) is None
     assert settle_time_s(ref.t_s, ref.hand_error_m, 0.2) is None
+
+
+def test_every_summary_input_is_a_recorded_signal() -> None:
+    """The summary names its inputs by entity path; each is a signal of the recording's table."""
+    from groundstation.recording.signal_table import SIGNALS
+
+    assert set(INPUTS) <= {s.path for s in SIGNALS}

@@ -101,7 +101,7 @@ def small(tmp_path_factory):
 
 
 def test_a_small_grid_equals_the_one_at_a_time_path(small):
-    """Each row against simulate_closed_loop + groundstation.summary, scenario built by hand."""
+    """Each row against simulate_closed_loop + analysis.summary, scenario built by hand."""
     _, out, summary = small
     rows = table_of(out).to_pylist()
     assert summary["scenarios"] == len(rows) == 8

@@ -6,7 +6,7 @@ settle_time_s and settle_time_0.2m_s (the last mission time the hand-point error
 max_abs_tau_u_N, max_abs_tau_r_Nm, mean_K_J ([K1, K2, K3], eq. 44), mean_K_ned_J ([K1, K2, K3]
 in the seed's NED reading; K3 is the same in both), mean_K_total_J, max_abs_delta_zeta2_m_s,
 current_estimate_m_s, N, Y23, Yinv_norm, telemetry_samples, rrd. Its inputs are signals of the
-recording's table (`INPUTS`), by entity path.
+recording's signal table (`INPUTS`), by entity path.
 """
 
 from __future__ import annotations
@@ -16,8 +16,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from groundstation.metrics import SETTLE_BAND_M, WIDE_SETTLE_BAND_M, settle_time_s
-from groundstation.recording.signal_table import Signal, signal
+from analysis.metrics import SETTLE_BAND_M, WIDE_SETTLE_BAND_M, settle_time_s
 
 SUMMARY_KEYS = (
     "vehicle", "trajectory", "controller", "steps", "sim_time_s", "wall_time_s",
@@ -28,16 +27,17 @@ SUMMARY_KEYS = (
 SETTLE_KEYS = {"settle_time_s": SETTLE_BAND_M, "settle_time_0.2m_s": WIDE_SETTLE_BAND_M}
 NOT_SETTLED = "not settled"
 
-_ERROR = (signal("errors/position/x"), signal("errors/position/y"))
-_TAU_U, _TAU_R = signal("control/tau_u"), signal("control/tau_r")
-_K = (signal("qv/K1"), signal("qv/K2"), signal("qv/K3"))
-_K_NED = (signal("ned_reading/K1"), signal("ned_reading/K2"), signal("qv/K3"))
-_K_TOTAL = signal("qv/K")
-_DELTA_ZETA2 = signal("qv/delta_zeta2")
-_CURRENT_ESTIMATE = (signal("estimate/current/x"), signal("estimate/current/y"))
+# entity paths of the recording's signal table (groundstation.recording.signal_table)
+_ERROR = ("errors/position/x", "errors/position/y")
+_TAU_U, _TAU_R = "control/tau_u", "control/tau_r"
+_K = ("qv/K1", "qv/K2", "qv/K3")
+_K_NED = ("ned_reading/K1", "ned_reading/K2", "qv/K3")
+_K_TOTAL = "qv/K"
+_DELTA_ZETA2 = "qv/delta_zeta2"
+_CURRENT_ESTIMATE = ("estimate/current/x", "estimate/current/y")
 
-#: The signals a summary is computed from.
-INPUTS: tuple[Signal, ...] = tuple(dict.fromkeys(
+#: The entity paths of the signals a summary is computed from.
+INPUTS: tuple[str, ...] = tuple(dict.fromkeys(
     (*_ERROR, _TAU_U, _TAU_R, *_K, *_K_NED, _K_TOTAL, _DELTA_ZETA2, *_CURRENT_ESTIMATE)))
 
 
@@ -46,10 +46,10 @@ def summarize(
     series: Mapping[str, npt.NDArray[np.float64]],
 ) -> dict[str, object]:
     """`series`: per-step arrays of at least the `INPUTS`, by path; `t_s`: mission time."""
-    def values(s: Signal) -> npt.NDArray[np.float64]:
-        return np.asarray(series[s.path], dtype=np.float64)
+    def values(path: str) -> npt.NDArray[np.float64]:
+        return np.asarray(series[path], dtype=np.float64)
 
-    def means(signals: Sequence[Signal]) -> list[float]:
+    def means(signals: Sequence[str]) -> list[float]:
         return [float(np.mean(values(s))) for s in signals]
 
     error_m = np.hypot(values(_ERROR[0]), values(_ERROR[1]))
