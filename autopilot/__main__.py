@@ -47,7 +47,7 @@ from wire.messages import (
     is_fault_message,
     is_speed_message,
 )
-from wire.modes import CONTROLLERS
+from wire.modes import LAW_NAMES
 from wire.shutdown import stop_requested_flag
 from wire.signing import Signing, Verdict, refusal_message
 from wire.vehicle import load_vehicle_file
@@ -77,7 +77,7 @@ def default_links(instance: int) -> tuple[str, str]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m autopilot", description=__doc__.splitlines()[0])
     p.add_argument("--vehicle", default="ropos", help="the model: bundled name or .toml file")
-    p.add_argument("--controller", choices=CONTROLLERS, default="qv")
+    p.add_argument("--controller", choices=LAW_NAMES, default="qv")
     p.add_argument("--ignore-m23", action="store_true",
                    help="model mismatch: the controller's model drops the inertial coupling m23")
     p.add_argument("--eq42", choices=("on", "off"), default="on",

@@ -44,7 +44,7 @@ from wire.geo import GeoOrigin
 from wire.links import RxCounters
 from wire.messages import Observation, actuator_message
 from wire.mission_items import MissionItem
-from wire.modes import CONTROLLERS, MODE_AUTO, MODE_GUIDED, MODE_MANUAL, MODE_NAMES, MODE_POSHOLD
+from wire.modes import LAW_NAMES, MODE_AUTO, MODE_GUIDED, MODE_MANUAL, MODE_NAMES, MODE_POSHOLD
 from wire.planner import MissionPlan, Reference, plan_mission
 from wire.vehicle import Vehicle, VehicleFile
 
@@ -73,8 +73,8 @@ class AutopilotNode:
         `system_id`: this vehicle's MAVLink system id, the one its protocols answer to."""
         self.system_id = system_id
         self._for_us = (0, system_id)  # target_system of a message for this vehicle
-        if law not in CONTROLLERS:
-            raise ValueError(f"unknown controller {law!r}: choose one of {CONTROLLERS}")
+        if law not in LAW_NAMES:
+            raise ValueError(f"unknown controller {law!r}: choose one of {LAW_NAMES}")
         self.model = file.model if model is None else model
         self.origin = GeoOrigin() if origin is None else origin
         self.dt_us = dt_us
@@ -309,7 +309,7 @@ class AutopilotNode:
         status = {
             "mission_time_s": 0.0 if self.mission is None else self.mission.time_s(obs.step),
             "mission_seq": missions.current_seq, "mission_state": missions.mission_state(),
-            "controller": CONTROLLERS.index(ctrl.law), "mode": self.mode, "armed": self.armed}
+            "controller": LAW_NAMES.index(ctrl.law), "mode": self.mode, "armed": self.armed}
         psi_unwrapped = self._psi_unwrapped
 
         def record() -> MavlinkMessage:

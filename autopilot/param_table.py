@@ -17,9 +17,9 @@ import numpy as np
 
 from autopilot.controller import TrackingController, make_controller
 from autopilot.gcs_watch import GcsAction
+from autopilot.laws import LAWS, law_named, law_of_code
+from autopilot.laws.settings import Gains
 from autopilot.mavlink.params import ParamSpec, ParamStore, ValueCheck
-from autopilot.tracking import PAPER_GAINS, Gains
-from wire.modes import CONTROLLERS
 from wire.vehicle import (
     HAND_POINT_L,
     SCALING_S_F,
@@ -46,14 +46,15 @@ def param_specs(
     """The table for `law` on the vehicle of `file`; `model` is the controller's own model when
     it is not the file's (a model-mismatch study), which CTRL_HAND_L is checked against."""
     model = file.model if model is None else model
-    g = PAPER_GAINS[law]
+    g = law_named(law).paper_gains
 
     def hand_point_ok(l_m: float) -> str | None:
         return hand_point_problem(l_m, model.m22, model.m23)
 
     return (
-        ParamSpec("CTRL_TYPE", float(CONTROLLERS.index(law)), 0, len(CONTROLLERS) - 1, "",
-                  "tracking law: 0 = QV (quasi-velocity), 1 = CL (Paliotta et al.)", whole=True),
+        ParamSpec("CTRL_TYPE", float(LAWS[law].code), 0, len(LAWS) - 1, "",
+                  "tracking law: " + ", ".join(f"{e.code} = {e.name.upper()} ({e.title})"
+                                               for e in LAWS.values()), whole=True),
         ParamSpec("CTRL_KV_X", g.kv_x, 1e-6, _GAIN_MAX, "1/s", "velocity gain k_vx"),
         ParamSpec("CTRL_KP_X", g.kp_x, 1e-6, _GAIN_MAX, "1/s^2", "position gain k_px"),
         ParamSpec("CTRL_KI_X", g.ki_x, 1e-6, _GAIN_MAX, "1/s^3", "integral gain k_Ix"),
@@ -89,7 +90,7 @@ def param_specs(
 
 
 def controller_from_params(values: Mapping[str, float], model: Vehicle) -> TrackingController:
-    law = CONTROLLERS[round(values["CTRL_TYPE"])]
+    law = law_of_code(round(values["CTRL_TYPE"])).name
     gains = Gains(**{field: values[name] for field, name in GAIN_PARAMS.items()})
     return make_controller(
         law, model, gains=gains, hand_point_l_m=values["CTRL_HAND_L"],

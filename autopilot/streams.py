@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autopilot.controller import Diagnostics
+from autopilot.laws.qv import QVModel
 from autopilot.mavlink.commands import (
     CommandCallback,
     CommandOutcome,
@@ -32,7 +33,6 @@ from autopilot.mavlink.commands import (
     CommandRejected,
     heartbeat_message,
 )
-from autopilot.qv import QVModel
 from autopilot.tracking import ControlOutput
 from wire.codec import MavlinkMessage, mavlink
 from wire.geo import GeoOrigin, body_to_ned, to_dege7

@@ -1,4 +1,5 @@
-"""`make bench-batch`: vehicle-steps per second of the batch path (studies/batch.py), one core.
+"""`make bench-batch`: vehicle-steps per second of the batch path (studies/batch.py), on one
+core and on every core (`--workers`).
 
 The seed's sine mission (300 s at dt 0.03 s: 10,000 control steps) for 1,000 / 10,000 / 100,000
 scenarios: ROPOS and XX AUV, QV and CL alternating, each law with the paper's gains, the paper's
@@ -23,7 +24,8 @@ import numba
 import numpy as np
 
 from sitl.current import GaussMarkovParams
-from studies.batch import Scenario, simulate_batch
+from studies.batch import default_workers, simulate_batch
+from studies.scenarios import Scenario
 
 
 def scenarios(n: int, gauss_markov: bool = False) -> list[Scenario]:
@@ -40,18 +42,20 @@ def scenarios(n: int, gauss_markov: bool = False) -> list[Scenario]:
     return out
 
 
-def measure(n: int, repeats: int, gauss_markov: bool = False) -> dict[str, object]:
+def measure(n: int, repeats: int, gauss_markov: bool = False,
+            workers: int = 1) -> dict[str, object]:
     scs = scenarios(n, gauss_markov)
     runs = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        res = simulate_batch(scs)
+        res = simulate_batch(scs, workers=workers)
         wall = time.perf_counter() - t0
         steps = int(res.steps.sum())
         runs.append({"wall_s": wall, "setup_s": res.setup_s, "loop_s": res.loop_s,
                      "vehicle_steps_per_s": steps / wall})
     rates = [r["vehicle_steps_per_s"] for r in runs]
     return {"scenarios": n, "vehicle_steps": steps, "gauss_markov": gauss_markov,
+            "workers": workers,
             "repeats": repeats, "best_vehicle_steps_per_s": max(rates),
             "worst_vehicle_steps_per_s": min(rates), "runs": runs}
 
@@ -60,10 +64,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--workers", type=int, default=default_workers(),
+                   help="threads for the all-cores line (default: every core)")
     p.add_argument("--out", type=Path, default=Path("runs/bench/batch.json"))
     args = p.parse_args(argv)
     t0 = time.perf_counter()
-    simulate_batch(scenarios(2))  # compiles, or loads the compiled loop from numba's cache
+    simulate_batch(scenarios(4))  # compiles both laws' loops
     first_call_s = time.perf_counter() - t0
     load = os.getloadavg()
     print(f"python {platform.python_version()}, numpy {np.__version__}, numba "
@@ -81,6 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  10000 scenarios, Gauss-Markov current: {gm['best_vehicle_steps_per_s'] / 1e6:6.2f}"
           f" M vehicle-steps/s best, {gm['worst_vehicle_steps_per_s'] / 1e6:6.2f} worst",
           flush=True)
+    one = max(cases[0]["best_vehicle_steps_per_s"], 1.0)
+    wide = measure(args.sizes[0], args.repeats, workers=args.workers)
+    cases.append(wide)
+    print(f"{args.sizes[0]:7d} scenarios on {args.workers} threads: "
+          f"{wide['best_vehicle_steps_per_s'] / 1e6:6.2f} M vehicle-steps/s best, "
+          f"{wide['best_vehicle_steps_per_s'] / one:.2f} x one thread", flush=True)
     record = {
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
         "machine": {"platform": platform.platform(), "machine": platform.machine(),

@@ -52,11 +52,11 @@ from groundstation.recording import (
     RecordingData,
     check_live_viewer,
     read_recording,
-    signal,
 )
+from groundstation.recording import signal as table_signal
 from groundstation.session import print_progress, run_mission
 from wire.cli import host_port, instance_api_port, instance_number, instance_system_id
-from wire.modes import CONTROLLERS
+from wire.modes import LAW_NAMES
 from wire.signing import Signing
 
 
@@ -162,7 +162,7 @@ def _summary_of(data: RecordingData, path: Path) -> dict[str, object]:
     if not info:
         raise GroundStationError(f"{path}: no run/info in the recording (not ours?)")
     try:
-        series = data.values_of([signal(p) for p in INPUTS])
+        series = data.values_of([table_signal(p) for p in INPUTS])
     except MissingSignalsError as exc:
         raise GroundStationError(f"{path}: {exc}") from None
     steps = data.scalars[INPUTS[0]].step
@@ -225,7 +225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"groundstation: listening on {host}:{port}", file=sys.stderr, flush=True)
                 try:
                     conn.wait_vehicle()
-                    controller = CONTROLLERS[round(conn.read_param("CTRL_TYPE"))]
+                    controller = LAW_NAMES[round(conn.read_param("CTRL_TYPE"))]
                     summary = run_mission(
                         conn, items, args.out,
                         {"vehicle": (args.vehicle or ["unknown"])[0],

@@ -44,7 +44,7 @@ from groundstation.session import (
 )
 from wire.cli import instance_api_port, instance_system_id
 from wire.mission_items import MissionItem
-from wire.modes import CONTROLLERS
+from wire.modes import LAW_NAMES
 from wire.planner import MissionPlan
 from wire.signing import Signing
 
@@ -287,7 +287,7 @@ def run_fleet(
         fleet = []
         for i, (conn, mission, mission_items) in enumerate(members):
             conn.wait_vehicle()
-            controller = CONTROLLERS[round(conn.read_param("CTRL_TYPE"))]
+            controller = LAW_NAMES[round(conn.read_param("CTRL_TYPE"))]
             label = labels[i if len(labels) == n else 0] if labels else "unknown"
             fleet.append(FleetMember(conn, mission_items, {
                 "vehicle": label, "trajectory": Path(mission).stem, "controller": controller},

@@ -28,12 +28,16 @@ class GaussMarkovParams:
             )
 
 
-def gauss_markov_step(
-    w: np.ndarray, dt_s: float, params: GaussMarkovParams, noise: np.ndarray
-) -> np.ndarray:
-    """Exact discrete update of the zero-mean part, given standard-normal noise of w's shape."""
+def gauss_markov_coefficients(dt_s: float, params: GaussMarkovParams) -> tuple[float, float]:
+    """(a, b) of the exact discrete update w[k+1] = a w[k] + b n[k]."""
     a = math.exp(-dt_s / params.time_constant_s)
-    return a * w + params.sigma_m_s * math.sqrt(1.0 - a * a) * noise
+    return a, params.sigma_m_s * math.sqrt(1.0 - a * a)
+
+
+def gauss_markov_next(w: float, a: float, b: float, noise: float) -> float:
+    """One exact step of the zero-mean part, given a standard-normal draw (plain floats, which
+    the batch path compiles as it is)."""
+    return a * w + b * noise
 
 
 class CurrentField:
@@ -65,6 +69,7 @@ class CurrentField:
 
     def advance(self, dt_s: float) -> None:
         if self.gauss_markov is not None:
-            self._w = gauss_markov_step(
-                self._w, dt_s, self.gauss_markov, self._rng.standard_normal(2)
-            )
+            a, b = gauss_markov_coefficients(dt_s, self.gauss_markov)
+            n = self._rng.standard_normal(2)
+            self._w = np.array([gauss_markov_next(float(self._w[0]), a, b, float(n[0])),
+                                gauss_markov_next(float(self._w[1]), a, b, float(n[1]))])

@@ -1,70 +1,60 @@
-"""Fixed-step integrators for x' = f(t, x), separate from the dynamics they integrate.
+"""Fixed-step integrators for the plant's x' = f(t, x, *args), separate from the dynamics.
 
-Each `step(f, t, x, dt)` returns the state after one step and leaves x untouched. Inputs are held
-constant over the step by the caller (zero-order hold), as in the seed paper's Simulink set-up.
-`solve_reference` wraps scipy's adaptive solver for high-accuracy comparisons.
+Each `step(f, t, x, dt, *args)` returns the state after one step and leaves x untouched; `args`
+go to f after (t, x), so no closure is built per step. Inputs are held constant over the step by
+the caller (zero-order hold), as in the seed paper's Simulink set-up. States are tuples of the
+plant's six floats: the steps are plain floats, which a system this small runs fastest on, and
+numba compiles them as they are (the batch path).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
-from scipy.integrate import solve_ivp
-
-Derivative = Callable[[float, np.ndarray], np.ndarray]
-Stepper = Callable[[Derivative, float, np.ndarray, float], np.ndarray]
+State = tuple[float, float, float, float, float, float]
+FloatDerivative = Callable[..., State]
+Stepper = Callable[..., State]
 
 
-def bs3_step(f: Derivative, t: float, x: np.ndarray, dt: float) -> np.ndarray:
+def _ahead(x: State, h: float, k: State) -> State:
+    """x + h k."""
+    return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
+            x[4] + h * k[4], x[5] + h * k[5])
+
+
+def bs3_step(f: FloatDerivative, t: float, x: State, dt: float, *args: object) -> State:
     """Bogacki-Shampine third-order step (MATLAB/Simulink ODE3): weights 2/9, 1/3, 4/9."""
-    k1 = f(t, x)
-    k2 = f(t + 0.5 * dt, x + 0.5 * dt * k1)
-    k3 = f(t + 0.75 * dt, x + 0.75 * dt * k2)
-    return x + dt * (2.0 / 9.0 * k1 + 1.0 / 3.0 * k2 + 4.0 / 9.0 * k3)
+    k1 = f(t, x, *args)
+    h = 0.5 * dt
+    k2 = f(t + h, _ahead(x, h, k1), *args)
+    h = 0.75 * dt
+    k3 = f(t + h, _ahead(x, h, k2), *args)
+    w1, w2, w3 = 2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0
+    return (x[0] + dt * (w1 * k1[0] + w2 * k2[0] + w3 * k3[0]),
+            x[1] + dt * (w1 * k1[1] + w2 * k2[1] + w3 * k3[1]),
+            x[2] + dt * (w1 * k1[2] + w2 * k2[2] + w3 * k3[2]),
+            x[3] + dt * (w1 * k1[3] + w2 * k2[3] + w3 * k3[3]),
+            x[4] + dt * (w1 * k1[4] + w2 * k2[4] + w3 * k3[4]),
+            x[5] + dt * (w1 * k1[5] + w2 * k2[5] + w3 * k3[5]))
 
 
-def rk4_step(f: Derivative, t: float, x: np.ndarray, dt: float) -> np.ndarray:
+def rk4_step(f: FloatDerivative, t: float, x: State, dt: float, *args: object) -> State:
     """Classic fourth-order Runge-Kutta step."""
-    k1 = f(t, x)
-    k2 = f(t + 0.5 * dt, x + 0.5 * dt * k1)
-    k3 = f(t + 0.5 * dt, x + 0.5 * dt * k2)
-    k4 = f(t + dt, x + dt * k3)
-    return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    h = 0.5 * dt
+    k1 = f(t, x, *args)
+    k2 = f(t + h, _ahead(x, h, k1), *args)
+    k3 = f(t + h, _ahead(x, h, k2), *args)
+    k4 = f(t + dt, _ahead(x, dt, k3), *args)
+    w = dt / 6.0
+    return (x[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            x[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            x[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            x[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            x[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            x[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]))
 
 
 STEPPERS: dict[str, Stepper] = {"bs3": bs3_step, "rk4": rk4_step}
-
-# The same steps on tuples of floats (what a small system runs fastest on), with the same weights
-# and order of operations as the array forms above; `args` go to f after (t, x), so that no
-# closure is built per step.
-FloatDerivative = Callable[..., tuple[float, ...]]
-FloatStepper = Callable[..., tuple[float, ...]]
-
-
-def bs3_step_floats(f: FloatDerivative, t: float, x: tuple[float, ...], dt: float,
-                    *args: object) -> tuple[float, ...]:
-    k1 = f(t, x, *args)
-    h = 0.5 * dt
-    k2 = f(t + h, tuple([a + h * b for a, b in zip(x, k1, strict=True)]), *args)
-    h = 0.75 * dt
-    k3 = f(t + h, tuple([a + h * b for a, b in zip(x, k2, strict=True)]), *args)
-    return tuple([a + dt * (2.0 / 9.0 * b1 + 1.0 / 3.0 * b2 + 4.0 / 9.0 * b3)
-                  for a, b1, b2, b3 in zip(x, k1, k2, k3, strict=True)])
-
-
-def rk4_step_floats(f: FloatDerivative, t: float, x: tuple[float, ...], dt: float,
-                    *args: object) -> tuple[float, ...]:
-    h = 0.5 * dt
-    k1 = f(t, x, *args)
-    k2 = f(t + h, tuple([a + h * b for a, b in zip(x, k1, strict=True)]), *args)
-    k3 = f(t + h, tuple([a + h * b for a, b in zip(x, k2, strict=True)]), *args)
-    k4 = f(t + dt, tuple([a + dt * b for a, b in zip(x, k3, strict=True)]), *args)
-    return tuple([a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                  for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)])
-
-
-FLOAT_STEPPERS: dict[str, FloatStepper] = {"bs3": bs3_step_floats, "rk4": rk4_step_floats}
 
 
 def get_stepper(name: str) -> Stepper:
@@ -73,27 +63,3 @@ def get_stepper(name: str) -> Stepper:
     except KeyError:
         known = ", ".join(sorted(STEPPERS))
         raise ValueError(f"unknown integrator {name!r}: choose one of {known}") from None
-
-
-def integrate_fixed(
-    stepper: Stepper, f: Derivative, x0: np.ndarray, dt: float, n_steps: int, t0: float = 0.0
-) -> np.ndarray:
-    """States at t0 + k dt, k = 0..n_steps, as an (n_steps + 1, n) array."""
-    out = np.empty((n_steps + 1, len(x0)))
-    out[0] = x0
-    x = np.asarray(x0, dtype=float)
-    for k in range(n_steps):
-        x = stepper(f, t0 + k * dt, x, dt)
-        out[k + 1] = x
-    return out
-
-
-def solve_reference(
-    f: Derivative, x0: np.ndarray, t_end: float, rtol: float = 1e-11, atol: float = 1e-12
-) -> np.ndarray:
-    """High-accuracy state at t_end (scipy's DOP853), for checking the fixed-step integrators."""
-    sol = solve_ivp(f, (0.0, t_end), np.asarray(x0, dtype=float), method="DOP853",
-                    rtol=rtol, atol=atol)
-    if not sol.success:
-        raise RuntimeError(f"reference solver failed: {sol.message}")
-    return sol.y[:, -1]

@@ -9,26 +9,26 @@ parameter table keeps within the vehicle file's). State layout and frames are th
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
-from sitl.dynamics import PlantParams, derivative
-from sitl.integrators import FLOAT_STEPPERS, Stepper, get_stepper
+from sitl.dynamics import PlantConsts, derivative, plant_constants
+from sitl.integrators import Stepper, get_stepper
 from wire.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
 class Plant:
-    params: PlantParams
+    consts: PlantConsts
     integrator: str = "bs3"
+
+    def __post_init__(self) -> None:
+        get_stepper(self.integrator)  # a name it does not know is refused here
 
     @staticmethod
     def from_vehicle(vehicle: Vehicle, integrator: str = "bs3") -> Plant:
-        get_stepper(integrator)  # a name it does not know is refused here
-        return Plant(PlantParams.from_vehicle(vehicle), integrator)
+        return Plant(plant_constants(vehicle), integrator)
 
     @property
     def stepper(self) -> Stepper:
@@ -48,11 +48,7 @@ class Plant:
         dt_s: float,
     ) -> tuple[float, ...]:
         """`step` on plain floats, for loops that run many steps."""
-        return self._float_stepper(derivative, t_s, x, dt_s, f_u, f_r, vx, vy, self.params)
-
-    @cached_property
-    def _float_stepper(self) -> Callable[..., tuple[float, ...]]:
-        return FLOAT_STEPPERS[self.integrator]
+        return self.stepper(derivative, t_s, x, dt_s, f_u, f_r, vx, vy, self.consts)
 
 
 def initial_state(vehicle: Vehicle, start: tuple[float, float, float] | None = None) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 
 from analysis.trajectories import ReferenceFn
 from autopilot.controller import TrackingController
-from autopilot.qv import kinetic_energies_J, quasi_velocities, velocity_deformation
+from autopilot.laws.diagnostics import diagnostics
 from autopilot.tracking import ref_floats
 from sitl.current import CurrentField
 from sitl.plant import Plant
@@ -31,7 +31,9 @@ class ClosedLoopResult:
     ref_p: np.ndarray  # (steps, 2)
     current_estimate: np.ndarray  # (steps, 2)
     current_true: np.ndarray  # (steps, 2)
-    K_J: np.ndarray  # (steps, 3)
+    K_J: np.ndarray  # (steps, 3), eq. (44)
+    K_total_J: np.ndarray  # (steps,)
+    K_ned_J: np.ndarray  # (steps, 3), the seed's NED reading
     delta_zeta2_m_s: np.ndarray  # (steps,)
     saturated: np.ndarray  # (steps,) bool
     x_final: np.ndarray
@@ -52,8 +54,8 @@ def simulate_closed_loop(
     reference_table: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> ClosedLoopResult:
     """The loop runs on plain floats (`TrackingController.step_floats`, `Plant.step_floats`):
-    the same laws and steps as the arrays the autopilot and the SITL use, several times faster
-    for a system this small; the diagnostics are computed from the logged states afterwards.
+    the very functions the autopilot and the SITL run; the diagnostics
+    (`autopilot.laws.diagnostics`) are computed from the logged states afterwards.
     `reference_table`, when given, is `reference` at many times at once (rows p, v, a), e.g.
     a `PaperTrajectory.table`."""
     steps = round(duration_s / dt_s)
@@ -81,9 +83,7 @@ def simulate_closed_loop(
         if not constant:
             current.advance(dt_s)
     xs = np.array([row[0] for row in rows]).reshape(steps, 6)
-    qv = controller.qv
-    nu_r = xs[:, 3:6]
-    zeta = quasi_velocities(nu_r.T, qv.Y23).T
+    diags = [diagnostics(x[2], x[3], x[4], x[5], controller.diag_consts) for x, *_ in rows]
     return ClosedLoopResult(
         t_s=t_s, x=xs,
         f=np.array([row[1].f for row in rows]).reshape(steps, 2),
@@ -92,8 +92,10 @@ def simulate_closed_loop(
         ref_p=np.array([ref[0:2] for ref in refs]).reshape(steps, 2),
         current_estimate=np.array([row[1].current_estimate for row in rows]).reshape(steps, 2),
         current_true=np.array([(row[2], row[3]) for row in rows]).reshape(steps, 2),
-        K_J=kinetic_energies_J(zeta, qv.N),
-        delta_zeta2_m_s=velocity_deformation(zeta, nu_r)[:, 1],
+        K_J=np.array([d.K_J for d in diags]).reshape(steps, 3),
+        K_total_J=np.array([d.K_total_J for d in diags]),
+        K_ned_J=np.array([d.K_ned_J for d in diags]).reshape(steps, 3),
+        delta_zeta2_m_s=np.array([d.delta_zeta2_m_s for d in diags]),
         saturated=np.array([row[1].saturated for row in rows], dtype=bool),
         x_final=np.array(x),
     )

@@ -35,7 +35,8 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from autopilot.mavlink.params import ParamError
-from studies.batch import METRIC_COLUMNS, Scenario, build_controller, simulate_batch
+from studies.batch import METRIC_COLUMNS, simulate_batch
+from studies.scenarios import Scenario, build_controller
 from studies.sweep_spec import SweepSpec, SweepSpecError, load_spec, resolve, settings
 
 FORMATS = ("parquet", "csv")

@@ -22,7 +22,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from groundstation.recording.signal_table import BLUE, GREEN, ORANGE, RED
-from studies.batch import Scenario, simulate_batch
+from studies.batch import simulate_batch
+from studies.scenarios import Scenario
 from studies.sweep_spec import SweepSpec, axis_column
 
 MAX_BARS = 24

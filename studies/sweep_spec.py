@@ -32,11 +32,12 @@ from typing import Any
 import numpy as np
 
 from analysis.trajectories import PAPER_TRAJECTORIES
-from autopilot.tracking import PAPER_GAINS, Gains
+from autopilot.laws import law_named
+from autopilot.laws.settings import Gains
 from sitl.current import GaussMarkovParams
-from studies.batch import MODELS, Scenario, _vehicle_file
+from studies.scenarios import MODELS, Scenario, vehicle_file
 from wire.errors import VehicleFileError
-from wire.modes import CONTROLLERS
+from wire.modes import LAW_NAMES
 
 
 class SweepSpecError(ValueError):
@@ -68,7 +69,7 @@ def _one_of(options: tuple[str, ...]) -> Callable[[str], str | None]:
 
 def _vehicle_ok(v: str) -> str | None:
     try:
-        _vehicle_file(v)
+        vehicle_file(v)
     except (VehicleFileError, OSError) as exc:
         return str(exc)
     return None
@@ -77,7 +78,7 @@ def _vehicle_ok(v: str) -> str | None:
 GAIN_KEYS = ("kv", "kp", "ki", "kv_x", "kp_x", "ki_x", "kv_y", "kp_y", "ki_y")
 PARAMS: dict[str, Param] = {
     "vehicle": Param(str, "ropos", _vehicle_ok, "", "bundled vehicle name or vehicle file"),
-    "controller": Param(str, "qv", _one_of(CONTROLLERS), "", "tracking law"),
+    "controller": Param(str, "qv", _one_of(LAW_NAMES), "", "tracking law"),
     "trajectory": Param(str, "sine", _one_of(tuple(PAPER_TRAJECTORIES)), "",
                         "the seed's trajectory"),
     "speed_scale": Param(float, 1.0, _positive, "", "reference run s times faster: p_d(s t)"),
@@ -324,8 +325,8 @@ def resolve(spec: SweepSpec, index: int, given: Mapping[str, object]) -> tuple[S
     p = {k: (given[k] if k in given else par.default) for k, par in PARAMS.items()}
     law = str(p["controller"])
     vehicle = str(p["vehicle"])
-    file = _vehicle_file(vehicle)
-    base = PAPER_GAINS[law]
+    file = vehicle_file(vehicle)
+    base = law_named(law).paper_gains
     g = {}
     for axis in ("x", "y"):
         for k in ("kv", "kp", "ki"):

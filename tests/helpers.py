@@ -9,8 +9,8 @@ import numpy as np
 
 from analysis.trajectories import PAPER_TRAJECTORIES
 from autopilot.controller import TrackingController
+from autopilot.laws.settings import Gains
 from autopilot.param_table import controller_for, gain_values
-from autopilot.tracking import Gains
 from sitl.current import CurrentField
 from sitl.plant import Plant, initial_state
 from studies.closed_loop import ClosedLoopResult, simulate_closed_loop

@@ -2,35 +2,31 @@
 
 The reference is `studies.closed_loop.simulate_closed_loop` with `sitl.plant.Plant`,
 `autopilot.param_table.controller_for` and `sitl.current.CurrentField`, summarised by
-`analysis.summary.summarize`: an independent implementation (numpy objects, step by step)
-of the same mathematics. Tolerance 1e-9, relative to each signal's scale.
+`analysis.summary.summarize`: the same law, plant and current functions run as Python, against
+their numba-compiled selves and the batch path's own loop, metrics and bookkeeping (noise order,
+reference tables, settle times). Tolerance 1e-9, relative to each signal's scale. That the
+functions are the right mathematics is shown elsewhere (test_controllers, test_dynamics).
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from analysis.trajectories import sine_reference
+from autopilot.laws import LAWS
+from autopilot.laws.settings import Gains
 from autopilot.mavlink.params import ParamRangeError
-from autopilot.tracking import PAPER_GAINS, Gains
 from sitl.current import GaussMarkovParams
-from studies.batch import (
-    METRIC_COLUMNS,
-    Scenario,
-    reference_run,
-    reference_summary,
-    scaled_reference,
-    simulate_batch,
-)
-from wire.vehicle import load_vehicle
+from studies.batch import METRIC_COLUMNS, simulate_batch
+from studies.scenarios import Scenario, reference_run, reference_summary, scaled_reference
+from wire.vehicle import bundled_vehicle_names, load_vehicle
 
 TOL = 1e-9
-# Not cybership2: on these missions its 2 N / 1.5 N m actuators saturate at every step and its
-# bang-bang motion amplifies rounding (1e-16) to visible differences; that is chaos, not a bug.
-VEHICLES = ("ropos", "xx-auv", "ropos", "xx-auv", "remus100", "lauv")
+VEHICLES = ("ropos", "xx-auv", "remus100", "lauv", "cybership2")
 
 
 def random_scenarios(n: int, seed: int) -> list[Scenario]:
@@ -41,7 +37,7 @@ def random_scenarios(n: int, seed: int) -> list[Scenario]:
         v = load_vehicle(vehicle)
         law = ("qv", "cl")[i % 2]
         if rng.random() < 0.3:
-            gains = PAPER_GAINS[law]
+            gains = LAWS[law].paper_gains
         else:
             gains = Gains(*(float(g) for g in rng.uniform([1, 0.3, 0.05, 1, 0.3, 0.05],
                                                           [10, 3, 0.5, 10, 3, 0.5])))
@@ -64,7 +60,7 @@ def random_scenarios(n: int, seed: int) -> list[Scenario]:
     return out
 
 
-SCENARIOS = random_scenarios(24, seed=8)
+SCENARIOS = random_scenarios(200, seed=8)
 
 
 @pytest.fixture(scope="module")
@@ -90,8 +86,8 @@ def test_the_mix_covers_what_it_claims():
     assert {sc.law for sc in SCENARIOS} == {"qv", "cl"}
     assert {sc.trajectory for sc in SCENARIOS} == {"linear", "sine"}
     assert {sc.model for sc in SCENARIOS} == {"plant", "diagonal"}
-    assert {"ropos", "xx-auv"} <= {sc.vehicle for sc in SCENARIOS}
-    assert sum(sc.gauss_markov is not None for sc in SCENARIOS) >= 5
+    assert {sc.vehicle for sc in SCENARIOS} == set(bundled_vehicle_names()) == set(VEHICLES)
+    assert sum(sc.gauss_markov is not None for sc in SCENARIOS) >= 50
     assert {sc.speed_scale for sc in SCENARIOS} > {1.0}
     assert not all(sc.anti_windup for sc in SCENARIOS)
 
@@ -129,11 +125,21 @@ def test_each_scenario_equals_the_one_at_a_time_path(i, batch, references):
 
 
 def test_a_scenario_does_not_depend_on_its_batch(batch):
-    """Chunked differently, without logs, reversed: each scenario gets the same numbers."""
-    again = simulate_batch(SCENARIOS[::-1], chunk=5)
-    for k in METRIC_COLUMNS:
-        np.testing.assert_array_equal(again.metrics[k][::-1], batch.metrics[k], err_msg=k)
-    np.testing.assert_array_equal(again.x_final[::-1], batch.x_final)
+    """In another order, without logs, in one thread and in three: each scenario gets the same
+    numbers."""
+    for workers in (1, 3):
+        again = simulate_batch(SCENARIOS[:40][::-1], workers=workers)
+        for k in METRIC_COLUMNS:
+            np.testing.assert_array_equal(again.metrics[k][::-1], batch.metrics[k][:40],
+                                          err_msg=k)
+        np.testing.assert_array_equal(again.x_final[::-1], batch.x_final[:40])
+
+
+def test_an_unknown_law_is_named():
+    with pytest.raises(ValueError, match="unknown law 'pid'"):
+        simulate_batch([Scenario("ropos", law="pid")])
+    with pytest.raises(ValueError, match="workers must be at least 1"):
+        simulate_batch([Scenario("ropos")], workers=0)
 
 
 def test_a_hand_point_the_autopilot_refuses_is_refused():
@@ -151,3 +157,56 @@ def test_scaled_reference_is_the_time_scaled_trajectory():
     np.testing.assert_allclose(ref(t).v, (p[2] - p[0]) / (2 * h), rtol=1e-6)
     np.testing.assert_allclose(ref(t).a, (p[2] - 2 * p[1] + p[0]) / h**2, rtol=1e-3,
                                atol=1e-6)
+
+
+def test_every_registered_law_compiles_and_is_its_python_self():
+    """Each law's step, compiled by numba from its own source, gives the interpreted step's
+    floats on random states, references and integral states, for every bundled vehicle."""
+    from studies.compiled import compiled
+    from studies.scenarios import build_controller
+
+    rng = np.random.default_rng(5)
+    for name, law in LAWS.items():
+        step = compiled(law.step)
+        for vehicle in VEHICLES:
+            consts = build_controller(Scenario(vehicle, law=name)).consts
+            for _ in range(20):
+                x = tuple(float(a) for a in rng.normal(size=6) * [20, 20, 3, 1, 0.3, 0.2])
+                ref = tuple(float(a) for a in rng.normal(size=6) * [20, 20, 1, 1, 0.1, 0.1])
+                E = (float(rng.normal() * 5), float(rng.normal() * 5))
+                want = law.step(*x, ref, E, consts, 0.03)
+                got = step(*x, ref, E, consts, 0.03)
+                np.testing.assert_allclose(*(np.concatenate(
+                    [np.ravel(np.array(v, dtype=float)) for v in r]) for r in (got, want)),
+                    rtol=1e-14, atol=1e-14, err_msg=f"{name} on {vehicle}")
+                assert bool(got.saturated) == want.saturated
+
+
+def test_the_compiler_refuses_what_is_not_ours():
+    from studies.compiled import compiled
+
+    with pytest.raises(TypeError, match="not a plain function of this project"):
+        compiled(math.cos)
+
+
+def test_the_batch_loop_runs_as_python_without_an_index_error(tmp_path):
+    """NUMBA_DISABLE_JIT=1: the same loop interpreted, where numpy checks every index (numba does
+    not), on two short Gauss-Markov scenarios; it gives the compiled loop's numbers."""
+    import json
+    import subprocess
+    import sys
+
+    code = (
+        "import json; from sitl.current import GaussMarkovParams as G;"
+        "from studies.batch import simulate_batch; from studies.scenarios import Scenario as S;"
+        "r = simulate_batch([S('xx-auv', 'qv', 'linear', gauss_markov=G(0.02, 9.0), seed=3),"
+        " S('ropos', 'cl', 'linear', gauss_markov=G(0.03, 20.0), seed=4)], workers=1);"
+        "print(json.dumps(r.x_final.tolist()))")
+    env = {**__import__("os").environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).resolve().parent.parent)
+    interpreted = np.array(json.loads(out.stdout))
+    compiled_run = simulate_batch([
+        Scenario("xx-auv", "qv", "linear", gauss_markov=GaussMarkovParams(0.02, 9.0), seed=3),
+        Scenario("ropos", "cl", "linear", gauss_markov=GaussMarkovParams(0.03, 20.0), seed=4)])
+    close(compiled_run.x_final, interpreted, "final states, compiled against interpreted")

@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from autopilot.cl_controller import NoPivotPointError, pivot_model, pivot_point_x_m
 from autopilot.controller import diagonal_model
+from autopilot.laws.cl import NoPivotPointError, pivot_model, pivot_point_x_m
+from autopilot.laws.qv import qv_model
+from autopilot.laws.settings import Gains
 from autopilot.mavlink.params import ParamRangeError
-from autopilot.qv import kinetic_energies_J, quasi_velocities, qv_model
-from autopilot.tracking import Gains
 from tests.helpers import SEED_CURRENT, controller, in_process
 from wire.vehicle import load_vehicle, load_vehicle_file
 
@@ -42,7 +42,7 @@ def test_eq42_factor_is_the_only_difference() -> None:
     gains = Gains.uniform(4.0, 1.0, 0.25)
     qv42 = run("ropos", "qv", "linear", gains=gains, eq42_factor=True)
     v = load_vehicle("ropos")
-    factor = CONTROL["ropos"].hand_point_l_m + qv_model(v.M, v.D).Y23
+    factor = CONTROL["ropos"].hand_point_l_m + qv_model(v.M).Y23
     cl_scaled = run("ropos", "cl", "linear", gains=dataclasses.replace(gains, kv_y=4.0 * factor))
     np.testing.assert_allclose(qv42.x, cl_scaled.x, atol=1e-7)
     plain = run("ropos", "cl", "linear", gains=gains)
@@ -77,7 +77,7 @@ def test_error_decays_at_the_slowest_root(vehicle: str, law: str, eq42: bool) ->
     res = run(vehicle, law, "linear", gains=gains, eq42_factor=eq42, model=plant,
               plant_vehicle=plant, x0=x0, duration_s=duration)
     assert not res.saturated.any()
-    lever = l_m + qv_model(v.M, v.D).Y23
+    lever = l_m + qv_model(v.M).Y23
     kv_y = gains.kv_y * (lever if (law == "qv" and eq42) else 1.0)
     for axis, kv in ((0, gains.kv_x), (1, kv_y)):
         roots = np.roots([1.0, kv, gains.kp_x, gains.ki_x])
@@ -105,18 +105,31 @@ def test_pivot_point_is_where_the_yaw_moment_gives_no_sway() -> None:
     assert x_p == pytest.approx(v.m23 / v.m22, rel=1e-12)  # = -Y23
     pm = pivot_model(v.M, v.D, v.B)
     assert pm.M_p[1, 2] == pytest.approx(0.0, abs=1e-9)  # inertia diagonal at the pivot point
-    np.testing.assert_allclose(np.diag(pm.M_p), qv_model(v.M, v.D).N, rtol=1e-12)
+    np.testing.assert_allclose(np.diag(pm.M_p), qv_model(v.M).N, rtol=1e-12)
     with pytest.raises(NoPivotPointError):
         pivot_point_x_m(v.M, np.array([[1.0, 0.0], [0.5, 0.0], [0.0, 1.0]]))
 
 
-def test_kinetic_energy_split_sums_to_the_total() -> None:
+def qv_by_matrices(M: np.ndarray, psi: float, nu: np.ndarray):
+    """The seed's Sec. 3 by matrix algebra, independent of the code: Y with Y23 = -m23/m22,
+    N = Y^T M Y (diagonal), zeta = Y^-1 nu, K_i = N_i zeta_i^2 / 2 (eq. 44), and the seed's NED
+    reading with R(psi) (u, v)."""
+    Y = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -M[1, 2] / M[1, 1]], [0.0, 0.0, 1.0]])
+    N_full = Y.T @ M @ Y
+    N = np.diag(N_full)
+    zeta = np.linalg.solve(Y, nu)
+    R = np.array([[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]])
+    ned = R @ nu[:2]
+    return N_full, N, zeta, 0.5 * N * zeta**2, 0.5 * N[:2] * ned**2
+
+
+def test_the_qv_transformation_is_the_matrix_algebra() -> None:
     v = load_vehicle("xx-auv")
-    m = qv_model(v.M, v.D)
-    nu = np.array([0.7, -0.2, 0.3])
-    zeta = quasi_velocities(nu, m.Y23)
-    assert kinetic_energies_J(zeta, m.N).sum() == pytest.approx(0.5 * nu @ v.M @ nu, rel=1e-12)
-    assert zeta[1] - nu[1] == pytest.approx(-m.Y23 * nu[2])  # Delta zeta_2 = -Y23 r
+    m = qv_model(v.M)
+    N_full, N, _, _, _ = qv_by_matrices(v.M, 0.0, np.zeros(3))
+    np.testing.assert_allclose(N_full - np.diag(N), 0.0, atol=1e-12)  # M = Y^-T N Y^-1
+    np.testing.assert_allclose(m.N, N, rtol=1e-14)
+    assert m.Y23 == -v.m23 / v.m22
 
 
 def test_model_mismatch_controller_still_tracks_and_differs() -> None:
@@ -157,21 +170,21 @@ def test_the_trajectory_tables_are_the_references(name: str) -> None:
     np.testing.assert_array_equal(runs[0].x, runs[1].x)
 
 
-def test_the_diagnostics_are_the_qv_modules_and_sum_to_the_kinetic_energy() -> None:
-    """TrackingController.diagnostics (plain floats) against autopilot.qv's array functions and
-    against nu^T M nu / 2 computed from the mass matrix."""
-    from autopilot.qv import ned_reading_energies_J, velocity_deformation
-
+def test_the_diagnostics_are_the_matrix_algebra_and_sum_to_the_kinetic_energy() -> None:
+    """TrackingController.diagnostics (autopilot.laws.diagnostics, plain floats) against the
+    seed's Sec. 3 done with matrices, and against nu^T M nu / 2 from the mass matrix."""
     file = load_vehicle_file("xx-auv")
     ctrl = controller("qv", "xx-auv")
+    M = file.model.M
     rng = np.random.default_rng(11)
     for _ in range(100):
         psi, nu = rng.normal() * 3, rng.normal(size=3) * [1.0, 0.3, 0.2]
         d = ctrl.diagnostics(psi, nu)
-        zeta = quasi_velocities(nu, ctrl.qv.Y23)
+        _, _, zeta, K, K_ned = qv_by_matrices(M, psi, nu)
         np.testing.assert_allclose(d.zeta, zeta, rtol=1e-14, atol=1e-15)
-        np.testing.assert_allclose(d.K_J, kinetic_energies_J(zeta, ctrl.qv.N), rtol=1e-13)
-        np.testing.assert_allclose(d.K_ned_J, ned_reading_energies_J(psi, nu, ctrl.qv.N),
-                                   rtol=1e-12, atol=1e-15)
-        assert d.delta_zeta2_m_s == pytest.approx(velocity_deformation(zeta, nu)[1], abs=1e-15)
-        assert d.K_total_J == pytest.approx(0.5 * nu @ file.model.M @ nu, rel=1e-12)
+        np.testing.assert_allclose(d.K_J, K, rtol=1e-12)
+        np.testing.assert_allclose(d.K_ned_J[:2], K_ned, rtol=1e-12, atol=1e-15)
+        assert d.K_ned_J[2] == d.K_J[2]
+        assert d.delta_zeta2_m_s == pytest.approx(zeta[1] - nu[1], abs=1e-15)
+        assert d.delta_zeta2_m_s == pytest.approx(-ctrl.qv.Y23 * nu[2], abs=1e-15)  # eq. (47)
+        assert d.K_total_J == pytest.approx(0.5 * nu @ M @ nu, rel=1e-12)

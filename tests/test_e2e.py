@@ -23,7 +23,7 @@ from analysis.metrics import settle_time_s
 from analysis.summary import SUMMARY_KEYS
 from autopilot.__main__ import API_PORT, DEFAULT_GCS, build_parser
 from autopilot.controller import TrackingController, diagonal_model
-from autopilot.tracking import PAPER_GAINS
+from autopilot.laws import LAWS
 from groundstation.client import VehicleConnection
 from groundstation.interrupts import RunInterrupted
 from groundstation.local import fly
@@ -384,7 +384,7 @@ def test_eq42_option_reaches_the_controller(tmp_path: Path) -> None:
         return settle_time_s(ref.t_s, ref.hand_error_m)
 
     # without eq. 42's extra factor QV is CL at the same gains (seed Sec. 4; theory.md)
-    as_cl = settle(controller("cl", gains=PAPER_GAINS["qv"]))
+    as_cl = settle(controller("cl", gains=LAWS["qv"].paper_gains))
     assert summary["settle_time_s"] == as_cl
     assert summary["settle_time_s"] != settle(controller("qv"))  # eq. 42 as printed
 

@@ -3,10 +3,10 @@
 Every number below is copied from the seed (`../shared/seed/000_a8fddb6d59f0b205.txt`), not from
 the code; the comment beside it says where. Where the seed is ambiguous, the reading of
 `../shared/notes/model-notes.md` (Secs. 3-4) is followed and the comment says so. Each value is
-checked twice: raw (the gain table `PAPER_GAINS`, the vehicle files as `load_vehicle_file` reads
-them) and where the autopilot uses it (the parameter table's defaults, the controller
-`controller_for` builds from them, one step of that controller against a hand computation, and
-the start state of the plant).
+checked twice: raw (each law's `paper_gains` in `autopilot.laws.LAWS`, the vehicle files as
+`load_vehicle_file` reads them) and where the autopilot uses it (the parameter table's defaults,
+the controller `controller_for` builds from them, one step of that controller against a hand
+computation, and the start state of the plant).
 """
 
 from __future__ import annotations
@@ -16,10 +16,11 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.laws import LAWS as REGISTRY
 from autopilot.param_table import controller_for, param_specs
-from autopilot.tracking import PAPER_GAINS, IntegralState
+from autopilot.tracking import IntegralState
 from sitl.plant import initial_state
-from wire.modes import CONTROLLERS
+from wire.modes import LAW_NAMES
 from wire.planner import Reference
 from wire.vehicle import load_vehicle, load_vehicle_file
 
@@ -93,10 +94,10 @@ def test_the_typed_values_agree_with_each_other(vehicle: str) -> None:
 @pytest.mark.parametrize("law", LAWS)
 def test_paper_gains_are_eqs_50_and_51(law: str) -> None:
     kv, kp, ki = SEED_GAINS[law]
-    g = PAPER_GAINS[law]
+    g = REGISTRY[law].paper_gains
     assert (g.kv_x, g.kp_x, g.ki_x) == (kv, kp, ki)
     assert (g.kv_y, g.kp_y, g.ki_y) == (kv, kp, ki)
-    assert set(PAPER_GAINS) == set(LAWS)
+    assert set(REGISTRY) == set(LAWS)
 
 
 @pytest.mark.parametrize("vehicle", VEHICLES)
@@ -123,7 +124,7 @@ def test_parameter_table_defaults_are_the_seed_values(vehicle: str, law: str) ->
     seed = SEED_VEHICLE[vehicle]
     specs = {s.name: s for s in param_specs(law, load_vehicle_file(vehicle))}
     defaults = {name: s.default for name, s in specs.items()}
-    assert defaults["CTRL_TYPE"] == CONTROLLERS.index(law)
+    assert defaults["CTRL_TYPE"] == LAW_NAMES.index(law)
     for axis in ("X", "Y"):
         assert (defaults[f"CTRL_KV_{axis}"], defaults[f"CTRL_KP_{axis}"],
                 defaults[f"CTRL_KI_{axis}"]) == (kv, kp, ki)

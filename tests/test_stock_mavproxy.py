@@ -179,7 +179,13 @@ def test_connects_as_ardusub_in_manual(mavproxy: Session) -> None:
 
 def test_param_fetch_gets_every_parameter(mavproxy: Session) -> None:
     count = int(mavproxy.console.run("param fetch", r"Received (\d+) parameters").group(1))
-    values = tlog_messages(mavproxy.tlog, ["PARAM_VALUE"])
+
+    def all_logged() -> list:
+        # MAVProxy prints the count before its tlog writer has flushed the last PARAM_VALUE
+        values = tlog_messages(mavproxy.tlog, ["PARAM_VALUE"])
+        return values if len({v.param_id for v in values}) >= count else []
+
+    values = poll(all_logged, CONSOLE_TIMEOUT_S, f"{count} parameter names in the tlog")
     assert {v.param_count for v in values} == {count}
     names = {v.param_id for v in values}
     assert len(names) == count

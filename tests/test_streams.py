@@ -14,8 +14,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from autopilot.laws.qv import qv_model
 from autopilot.mavlink.commands import CommandParams, CommandRejected
-from autopilot.qv import qv_model
 from autopilot.streams import (
     BUILDERS,
     SITL_READY,
@@ -41,7 +41,7 @@ from wire.messages import Observation
 from wire.planner import Reference
 from wire.records import TELEMETRY
 
-QV = qv_model(VEHICLE.M, VEHICLE.D)
+QV = qv_model(VEHICLE.M)
 TICK_S = 1 / 64
 OBS = Observation(step=411, time_usec=12_345_678, eta=np.array([100.0, 50.0, 3 * math.pi / 4]),
                   nu_r=np.array([1.0, 0.5, 0.1]))

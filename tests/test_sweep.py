@@ -13,8 +13,9 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
 
-from autopilot.tracking import PAPER_GAINS, Gains
-from studies.batch import Scenario, reference_run, reference_summary
+from autopilot.laws import LAWS
+from autopilot.laws.settings import Gains
+from studies.scenarios import Scenario, reference_run, reference_summary
 from studies.sweep import run_sweep
 from studies.sweep_spec import SweepSpecError, load_spec
 
@@ -110,7 +111,7 @@ def test_a_small_grid_equals_the_one_at_a_time_path(small):
     for vehicle in ("ropos", "xx-auv"):
         for law in ("qv", "cl"):
             for c in (0.5, 1.0):
-                g = PAPER_GAINS[law]
+                g = LAWS[law].paper_gains
                 gains = Gains(c * g.kv_x, c * g.kp_x, c * g.ki_x, c * g.kv_y, c * g.kp_y,
                               c * g.ki_y)
                 controller, res = reference_run(Scenario(vehicle, law, "linear", gains=gains,

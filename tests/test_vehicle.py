@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.qv import qv_model
+from autopilot.laws.qv import qv_model
 from wire.vehicle import (
     VehicleFileError,
     bundled_vehicle_names,
@@ -25,7 +25,7 @@ ROPOS_TEXT = (Path(__file__).parent.parent / "wire" / "vehicles" / "ropos.toml")
 )
 def test_seed_structural_numbers(name: str, N3: float, Yinv_norm: float) -> None:
     v = load_vehicle(name)
-    model = qv_model(v.M, v.D)
+    model = qv_model(v.M)
     decimals = len(str(N3).split(".")[1])
     assert round(model.N[2], decimals) == N3
     assert round(model.coupling_index, 4) == Yinv_norm
@@ -36,11 +36,10 @@ def test_seed_structural_numbers(name: str, N3: float, Yinv_norm: float) -> None
 def test_bundled_vehicles_load_and_factor_M(name: str) -> None:
     assert name in bundled_vehicle_names()
     v = load_vehicle(name)
-    model = qv_model(v.M, v.D)
-    # M = Y^-T N Y^-1 exactly (seed Sec. 3)
-    np.testing.assert_allclose(
-        model.Y_inv.T @ np.diag(model.N) @ model.Y_inv, v.M, rtol=1e-12, atol=1e-12
-    )
+    model = qv_model(v.M)
+    # M = Y^-T N Y^-1 exactly (seed Sec. 3), Y^-1 = [[1, 0, 0], [0, 1, -Y23], [0, 0, 1]]
+    Y_inv = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -model.Y23], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(Y_inv.T @ np.diag(model.N) @ Y_inv, v.M, rtol=1e-12, atol=1e-12)
 
 
 def test_seed_actuator_limits_are_five_over_sf() -> None:
