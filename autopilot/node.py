@@ -8,7 +8,7 @@ Modes are ArduSub's custom_mode numbers: MANUAL 19 (MANUAL_CONTROL sticks drive 
 AUTO 3 (the mission), GUIDED 4 (hold a target point), POSHOLD 16 (hold where the hand point was).
 Arming in AUTO with a mission, or MAV_CMD_MISSION_START while armed, starts the mission: mission
 time 0 is that control step. The lockstep's bookkeeping and the SITL-loss failsafe's clock are
-`autopilot.sitl_follow`'s. Frames: NED; hand point l ahead of O.
+`autopilot.lockstep_follow`'s. Frames: NED; hand point l ahead of O.
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from autopilot.mavlink.mission_server import MissionServer
 from autopilot.mavlink.params import ParamRejected, ParamServer, ParamStore
 from autopilot.mission_engine import MissionEngine
 from autopilot.param_table import controller_from_params, param_specs
-from autopilot.sanity import NOT_FINITE, force_trouble, speed_bounds, state_trouble
-from autopilot.sitl_follow import Answer, SitlWatch, Step, classify, unwrapped
+from autopilot.numeric_guard import NOT_FINITE, force_trouble, speed_bounds, state_trouble
+from autopilot.lockstep_follow import Answer, SitlWatch, Step, classify, unwrapped
 from autopilot.sticks import Sticks
 from autopilot.streams import SITL_READY, Outbox, Snapshot, Streams, heartbeat, telemetry_message
 from autopilot.tracking import IntegralState, hand_point

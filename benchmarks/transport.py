@@ -6,7 +6,7 @@ control: what Python and MAVLink can do on this machine. The stack: `python -m s
 `python -m autopilot` and `python -m groundstation run sine` (the seed's 300 s sine mission,
 10,000 steps, every step recorded), each its own process, as a user starts them. Its steps/s are
 the mission's steps over the ground station's wall time from arming to the last sample; the
-per-step latency is the SITL's (state sent to command received, `sitl.latency`).
+per-step latency is the SITL's (state sent to command received, `sitl.latency_histogram`).
 
     .venv/bin/python benchmarks/transport.py [--steps N] [--repeats R]
 """

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sitl.latency import LatencyHistogram
+from sitl.latency_histogram import LatencyHistogram
 from wire.messages import (
     ActuatorCommand,
     dt_message,

@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from autopilot.sanity import DIVERGENCE_FACTOR
+from autopilot.numeric_guard import DIVERGENCE_FACTOR
 from groundstation.mission_client import MissionUploader
 from tests.mavlink_helpers import (
     ARDUSUB_AUTO,

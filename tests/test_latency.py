@@ -1,10 +1,10 @@
-"""sitl.latency: percentiles of a bounded histogram are good to its 1 % bins."""
+"""sitl.latency_histogram: percentiles of a bounded histogram are good to its 1 % bins."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from sitl.latency import RATIO, LatencyHistogram
+from sitl.latency_histogram import RATIO, LatencyHistogram
 
 
 def test_percentiles_are_within_one_bin_of_numpys() -> None:
