@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from autopilot.controller import diagonal_model
-from autopilot.mavlink.commands import heartbeat_message
+from autopilot.message_builders import heartbeat_message
 from autopilot.node import COMPONENT_ID, SYSTEM_ID, AutopilotNode, Outbox
 from wire.cli import (
     floats,
@@ -275,7 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     finally:
         # so that ground stations know at once, not after a silence (a SIGKILL says nothing)
-        goodbye = heartbeat_message(node.mode, False, mavlink.MAV_STATE_POWEROFF)
+        goodbye = heartbeat_message(node.commander.mode, False, mavlink.MAV_STATE_POWEROFF)
         for link in links:
             link.send(goodbye)
         for link in (sitl_link, *links):

@@ -1,5 +1,6 @@
-"""What the autopilot sends unasked: the streamed messages, their builders, their rates on each
-ground-station link, and where every outgoing message goes (`Outbox`).
+"""When the autopilot sends what it sends unasked: the streams' rates on each ground-station link,
+and the commands that set them (the messages are `autopilot.message_builders`', read off a
+`VehicleStatus`; the per-step record is `autopilot.step_record`'s).
 
 Streamed on every link from the start, timed by the wall clock: DEFAULT_INTERVAL_US (status at
 1 s, position and attitude at 0.25 s, origin and home at 5 s); and, timed by control steps,
@@ -19,34 +20,19 @@ is kept as asked and turned into whole steps at send time, with the SITL's step 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable
 
-import numpy as np
-
-from autopilot.controller import Diagnostics
 from autopilot.mavlink.commands import (
     CommandCallback,
     CommandOutcome,
     CommandParams,
     CommandRejected,
-    heartbeat_message,
 )
-from autopilot.qv import QVModel
-from autopilot.tracking import ControlOutput
-from wire.codec import MavlinkMessage, mavlink
-from wire.geo import GeoOrigin, body_to_ned, to_dege7
-from wire.links import RxCounters
-from wire.messages import Observation, dt_message
-from wire.planner import Reference
-from wire.records import (
-    FLOAT_ARRAY_MSG_ID,
-    MODEL_CONSTANT_NAMES,
-    RX_BAD,
-    RX_DROP,
-    RX_SIGN,
-    TELEMETRY,
-)
+from autopilot.message_builders import BUILDERS, INT32_MAX
+from autopilot.outbox import Outbox
+from autopilot.vehicle_status import VehicleStatus
+from wire.codec import mavlink
+from wire.records import FLOAT_ARRAY_MSG_ID
 
 _M = mavlink
 DEFAULT_INTERVAL_US: dict[int, int] = {
@@ -62,210 +48,10 @@ SITL_READY = (_M.MAVLINK_MSG_ID_HEARTBEAT, _M.MAVLINK_MSG_ID_SYS_STATUS,
 """Sent at once when the SITL first speaks: BOOT becomes STANDBY, the sensors healthy, DT_US
 known (a ground station waits for STANDBY before arming)."""
 MIN_INTERVAL_US = 10_000  # a wall-clock stream at most at 100 Hz
-INT32_MAX = 2**31 - 1
-UINT16_MAX = 2**16 - 1
-NO_COUNTS = RxCounters()
 OFF = -1.0
 REQUESTABLE = (_M.MAVLINK_MSG_ID_HOME_POSITION, _M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
                _M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, _M.MAVLINK_MSG_ID_HEARTBEAT)
 """What MAV_CMD_REQUEST_MESSAGE sends (and MESSAGE_INTERVAL, 244, with param2 the message id)."""
-
-
-@dataclass
-class Outbox:
-    """Messages to send: to the SITL, to every GCS link, to every link but some, to one link,
-    and the per-step telemetry (to the links `Streams.telemetry_targets` names)."""
-
-    to_sitl: list = field(default_factory=list)
-    broadcast: list = field(default_factory=list)
-    broadcast_except: list[tuple[frozenset[int], object]] = field(default_factory=list)
-    to_link: list[tuple[int, object]] = field(default_factory=list)
-    telemetry: list = field(default_factory=list)
-
-    def extend(self, other: Outbox) -> None:
-        self.to_sitl += other.to_sitl
-        self.broadcast += other.broadcast
-        self.broadcast_except += other.broadcast_except
-        self.to_link += other.to_link
-        self.telemetry += other.telemetry
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """The vehicle as the streamed messages show it."""
-
-    obs: Observation | None  # the last SITL observation; None until the SITL has spoken
-    mode: int
-    armed: bool
-    origin: GeoOrigin
-    qv: QVModel  # the controller's model
-    dt_us: int
-    mission_current: Callable[[], MavlinkMessage] | None  # while a mission is stored
-    sitl_lost: bool = False  # the SITL-loss failsafe has tripped and the SITL not come back
-    rx: RxCounters = NO_COUNTS  # what every link received and threw away
-    fault: str | None = None  # numerical trouble that disarmed the vehicle, until re-armed
-
-
-# --- builders ----------------------------------------------------------------------------------
-
-
-def time_boot_ms(obs: Observation | None) -> int:
-    """The simulated time of the last step in ms (uint32), 0 before the SITL has spoken."""
-    return 0 if obs is None else (obs.time_usec // 1000) & 0xFFFFFFFF
-
-
-def heartbeat(s: Snapshot) -> MavlinkMessage:
-    """system_status is BOOT until the SITL has spoken (arming would be refused), then STANDBY
-    disarmed and ACTIVE armed; CRITICAL while the SITL is lost or after a numerical fault."""
-    if s.obs is None:
-        status = mavlink.MAV_STATE_BOOT
-    elif s.sitl_lost or s.fault is not None:
-        status = mavlink.MAV_STATE_CRITICAL
-    else:
-        status = mavlink.MAV_STATE_ACTIVE if s.armed else mavlink.MAV_STATE_STANDBY
-    return heartbeat_message(s.mode, s.armed, status)
-
-
-def _uint16(count: int) -> int:
-    return min(count, UINT16_MAX)
-
-
-def sys_status_message(sitl_ready: bool, rx: RxCounters = NO_COUNTS) -> MavlinkMessage:
-    """The receive counters of every link: errors_comm all that was thrown away, errors_count1
-    datagrams with bad bytes, errors_count2 datagrams from strangers, errors_count3 frames
-    refused by signing (each saturating at 65535), drop_rate_comm the bad frames' share of all
-    frames in c%."""
-    sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_GPS
-               | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
-    seen = rx.frames + rx.bad_frames
-    drop_rate = 0 if seen == 0 else round(10_000 * rx.bad_frames / seen)
-    return mavlink.MAVLink_sys_status_message(
-        sensors, sensors, sensors if sitl_ready else 0, 0, 0, -1, -1, drop_rate,
-        _uint16(rx.bad_datagrams + rx.dropped_datagrams + rx.signing_refused),
-        _uint16(rx.bad_datagrams), _uint16(rx.dropped_datagrams), _uint16(rx.signing_refused), 0)
-
-
-def rx_counter_messages(rx: RxCounters, t_ms: int) -> list[MavlinkMessage]:
-    """RX_BAD, RX_DROP and RX_SIGN as NAMED_VALUE_INT (int32, saturating)."""
-    return [mavlink.MAVLink_named_value_int_message(t_ms, name.encode(), min(value, INT32_MAX))
-            for name, value in ((RX_BAD, rx.bad_datagrams), (RX_DROP, rx.dropped_datagrams),
-                                (RX_SIGN, rx.signing_refused))]
-
-
-def model_constant_messages(qv: QVModel, t_ms: int) -> list[MavlinkMessage]:
-    """The controller model's QV constants as NAMED_VALUE_FLOAT (MODEL_CONSTANT_NAMES)."""
-    values = zip(MODEL_CONSTANT_NAMES, (*qv.N, qv.Y23, qv.coupling_index), strict=True)
-    return [mavlink.MAVLink_named_value_float_message(t_ms, name.encode(), float(v))
-            for name, v in values]
-
-
-def attitude_message(obs: Observation) -> MavlinkMessage:
-    return mavlink.MAVLink_attitude_message(time_boot_ms(obs), 0.0, 0.0, float(obs.eta[2]),
-                                            0.0, 0.0, float(obs.nu_r[2]))
-
-
-def _velocity_ned(obs: Observation) -> tuple[float, float]:
-    """The water-relative velocity of O turned into NED (the current is not in it)."""
-    vn, ve = body_to_ned(obs.eta[2], obs.nu_r)
-    return float(vn), float(ve)
-
-
-def local_position_message(obs: Observation) -> MavlinkMessage:
-    vn, ve = _velocity_ned(obs)
-    return mavlink.MAVLink_local_position_ned_message(
-        time_boot_ms(obs), float(obs.eta[0]), float(obs.eta[1]), 0.0, vn, ve, 0.0)
-
-
-def global_position_message(obs: Observation, origin: GeoOrigin) -> MavlinkMessage:
-    """lat/lon of O on the flat earth about the origin (degE7), velocity in cm/s, hdg in cdeg."""
-    vn, ve = _velocity_ned(obs)
-    lat, lon = origin.to_global(float(obs.eta[0]), float(obs.eta[1]))
-    hdg = round(math.degrees(obs.eta[2]) % 360.0 * 100) % 36000
-    return mavlink.MAVLink_global_position_int_message(
-        time_boot_ms(obs), to_dege7(lat), to_dege7(lon), 0, 0, round(vn * 100), round(ve * 100),
-        0, hdg)
-
-
-def gps_global_origin_message(origin: GeoOrigin) -> MavlinkMessage:
-    return mavlink.MAVLink_gps_global_origin_message(
-        to_dege7(origin.lat_deg), to_dege7(origin.lon_deg), round(origin.alt_m * 1000))
-
-
-def home_position_message(origin: GeoOrigin) -> MavlinkMessage:
-    """Home is the local NED origin."""
-    return mavlink.MAVLink_home_position_message(
-        to_dege7(origin.lat_deg), to_dege7(origin.lon_deg), round(origin.alt_m * 1000),
-        0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
-
-
-def autopilot_version_message() -> MavlinkMessage:
-    caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-            | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-            | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-            | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
-    return mavlink.MAVLink_autopilot_version_message(
-        caps, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
-
-
-def _with_obs(build: Callable[[Observation], MavlinkMessage]) -> Callable[[Snapshot], list]:
-    return lambda s: [] if s.obs is None else [build(s.obs)]
-
-
-BUILDERS: dict[int, Callable[[Snapshot], list[MavlinkMessage]]] = {
-    _M.MAVLINK_MSG_ID_HEARTBEAT: lambda s: [heartbeat(s)],
-    _M.MAVLINK_MSG_ID_SYS_STATUS: lambda s: [
-        sys_status_message(s.obs is not None and not s.sitl_lost, s.rx)],
-    _M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: lambda s: model_constant_messages(
-        s.qv, time_boot_ms(s.obs)),
-    # DT_US: the step is the SITL's, known once it has spoken
-    _M.MAVLINK_MSG_ID_NAMED_VALUE_INT: lambda s: ([] if s.obs is None else [
-        dt_message(s.dt_us, time_boot_ms(s.obs))]) + rx_counter_messages(s.rx, time_boot_ms(s.obs)),
-    _M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: lambda s: [gps_global_origin_message(s.origin)],
-    _M.MAVLINK_MSG_ID_HOME_POSITION: lambda s: [home_position_message(s.origin)],
-    _M.MAVLINK_MSG_ID_ATTITUDE: _with_obs(attitude_message),
-    _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _with_obs(local_position_message),
-    _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda s: [] if s.obs is None else [
-        global_position_message(s.obs, s.origin)],
-    _M.MAVLINK_MSG_ID_MISSION_CURRENT: lambda s: (
-        [] if s.mission_current is None else [s.mission_current()]),
-    _M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda s: [autopilot_version_message()],
-}
-
-
-def telemetry_message(
-    obs: Observation, *, psi_unwrapped_rad: float, hand_m: np.ndarray, f: np.ndarray,
-    s_f: float, diag: Diagnostics, control: tuple[Reference, ControlOutput] | None,
-    status: Mapping[str, float],
-) -> MavlinkMessage:
-    """The per-step record QVTLM of one control step: the measurement, the command `f` [N, N m],
-    the QV diagnostics, the reference and errors of the tracking controller when one ran
-    (`control`; else the desired hand point is the hand point and the errors are 0), and the
-    `status` fields (mission_time_s, mission_seq, mission_state, controller, mode, armed)."""
-    values = {
-        "step": obs.step,
-        "x_m": obs.eta[0], "y_m": obs.eta[1], "psi_rad": psi_unwrapped_rad,
-        "u_r_m_s": obs.nu_r[0], "v_r_m_s": obs.nu_r[1], "r_rad_s": obs.nu_r[2],
-        "hand_x_m": hand_m[0], "hand_y_m": hand_m[1],
-        "hand_d_x_m": hand_m[0], "hand_d_y_m": hand_m[1],
-        "tau_u_N": f[0], "tau_r_Nm": f[1], "tau_u_sf": s_f * f[0], "tau_r_sf": s_f * f[1],
-        "K1_J": diag.K_J[0], "K2_J": diag.K_J[1], "K3_J": diag.K_J[2],
-        "K_J": diag.K_total_J, "delta_zeta2_m_s": diag.delta_zeta2_m_s,
-        "K1_ned_J": diag.K_ned_J[0], "K2_ned_J": diag.K_ned_J[1],
-        "zeta1_m_s": diag.zeta[0], "zeta2_m_s": diag.zeta[1], "zeta3_rad_s": diag.zeta[2],
-        **status,
-    }
-    if control is not None:
-        ref, result = control
-        values |= {
-            "hand_d_x_m": ref.p[0], "hand_d_y_m": ref.p[1],
-            "dxi1_m": result.errors[0], "dxi2_m": result.errors[1],
-            "dxi3_m_s": result.errors[2], "dxi4_m_s": result.errors[3],
-            "current_est_x_m_s": result.current_estimate[0],
-            "current_est_y_m_s": result.current_estimate[1],
-            "saturated": float(result.saturated),
-        }
-    return TELEMETRY.message(obs.time_usec, values)
 
 
 # --- rates -------------------------------------------------------------------------------------
@@ -301,15 +87,15 @@ class Streams:
 
     # --- wall-clock streams ----------------------------------------------------------------
 
-    def tick(self, now_s: float, snapshot: Callable[[], Snapshot]) -> Outbox:
+    def tick(self, now_s: float, status: Callable[[], VehicleStatus]) -> Outbox:
         """The stream messages due at `now_s`, each rescheduled one interval later."""
         out = Outbox()
-        snap: Snapshot | None = None
+        snap: VehicleStatus | None = None
         for msg_id in DEFAULT_INTERVAL_US:
             due = [key for (i, key), t in self._due.items() if i == msg_id and t <= now_s]
             if not due:
                 continue
-            snap = snapshot() if snap is None else snap
+            snap = status() if snap is None else snap
             msgs = BUILDERS[msg_id](snap)
             for link in due:
                 self._due[(msg_id, link)] = now_s + self._interval_us(msg_id, link) / 1e6
@@ -352,19 +138,19 @@ class Streams:
 
     # --- commands --------------------------------------------------------------------------
 
-    def commands(self, snapshot: Callable[[], Snapshot]) -> dict[int, CommandCallback]:
+    def commands(self, status: Callable[[], VehicleStatus]) -> dict[int, CommandCallback]:
         """The command callbacks about messages: their intervals, requests for one, and the two
         commands answered with one (AUTOPILOT_VERSION, HOME_POSITION)."""
 
         def sending(msg_id: int) -> CommandCallback:
             return lambda p: CommandOutcome(mavlink.MAV_RESULT_ACCEPTED,
-                                            tuple(BUILDERS[msg_id](snapshot())))
+                                            tuple(BUILDERS[msg_id](status())))
 
         return {
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
             mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: lambda p: self.get_message_interval(
-                p, snapshot().dt_us),
-            mavlink.MAV_CMD_REQUEST_MESSAGE: lambda p: self.request_message(p, snapshot()),
+                p, status().dt_us),
+            mavlink.MAV_CMD_REQUEST_MESSAGE: lambda p: self.request_message(p, status()),
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: sending(
                 mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
             mavlink.MAV_CMD_GET_HOME_POSITION: sending(mavlink.MAVLINK_MSG_ID_HOME_POSITION),
@@ -421,13 +207,13 @@ class Streams:
         """MAV_CMD_GET_MESSAGE_INTERVAL: ACK, then MESSAGE_INTERVAL for param1 on this link."""
         return self.message_interval(p, _message_id(p.param1), dt_us)
 
-    def request_message(self, p: CommandParams, snapshot: Snapshot) -> CommandOutcome:
+    def request_message(self, p: CommandParams, status: VehicleStatus) -> CommandOutcome:
         """MAV_CMD_REQUEST_MESSAGE of one of REQUESTABLE, or MESSAGE_INTERVAL (244) of the
         message param2 names."""
         msg_id = _message_id(p.param1)
         if msg_id == mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
-            return self.message_interval(p, _message_id(p.param2, "param2"), snapshot.dt_us)
+            return self.message_interval(p, _message_id(p.param2, "param2"), status.dt_us)
         if msg_id not in REQUESTABLE:
             raise CommandRejected(mavlink.MAV_RESULT_UNSUPPORTED,
                                   f"message {msg_id} cannot be requested")
-        return CommandOutcome(mavlink.MAV_RESULT_ACCEPTED, tuple(BUILDERS[msg_id](snapshot)))
+        return CommandOutcome(mavlink.MAV_RESULT_ACCEPTED, tuple(BUILDERS[msg_id](status)))

@@ -9,6 +9,8 @@ import math
 import numpy as np
 
 from autopilot.node import AutopilotNode, Outbox
+from autopilot.qv import qv_model
+from autopilot.vehicle_status import VehicleStatus
 from groundstation.mission_client import MissionDownloader, MissionUploader
 from groundstation.statustext import TextJoiner
 from wire.codec import Codec, MavlinkMessage, decode_char_field, mavlink
@@ -55,6 +57,15 @@ ORIGIN = GeoOrigin(36.8, -121.9, 0.0)
 DT_US = 30_000
 DT_S = 0.03
 START = (-2.0, 6.0, 0.0)  # ropos start pose; hand point l = 1.3 m ahead: (-0.7, 6.0)
+
+
+
+def vehicle_status(**changes: object) -> VehicleStatus:
+    """A status record of the test vehicle (MANUAL, disarmed, no mission), with `changes`."""
+    fields: dict[str, object] = {"mode": 19, "armed": False, "origin": ORIGIN,
+                                 "qv": qv_model(VEHICLE.M, VEHICLE.D), "dt_us": DT_US}
+    return VehicleStatus(**(fields | changes))  # type: ignore[arg-type]
+
 
 # ArduSub custom_mode numbers (ArduSub/mode.h: AUTO 3, GUIDED 4, POSHOLD 16, MANUAL 19)
 ARDUSUB_AUTO, ARDUSUB_GUIDED, ARDUSUB_POSHOLD, ARDUSUB_MANUAL = 3, 4, 16, 19

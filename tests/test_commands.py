@@ -11,11 +11,10 @@ from autopilot.mavlink.commands import (
     CommandOutcome,
     CommandParams,
     CommandRejected,
-    heartbeat_message,
     set_mission_current_callback,
-    statustext_message,
 )
 from autopilot.mavlink.mission_server import MissionServer
+from autopilot.message_builders import heartbeat_message, statustext_message
 from tests.mavlink_helpers import GCS_IDS as GCS
 from tests.mavlink_helpers import VEHICLE_IDS as VEHICLE
 from tests.mavlink_helpers import from_gcs, m

@@ -25,7 +25,7 @@ def test_a_silent_sitl_trips_after_the_timeout_not_before() -> None:
     last = h.now
     assert h.node.next_deadline() <= last + FS_DEFAULT_S  # the I/O loop wakes up for it
     quiet = h.tick(last + FS_DEFAULT_S - 0.01)
-    assert not [t for t in statustexts(quiet) if "SITL lost" in t] and h.node.armed
+    assert not [t for t in statustexts(quiet) if "SITL lost" in t] and h.node.commander.armed
     out = h.tick(last + FS_DEFAULT_S)
     assert [t for t in statustexts(out) if "SITL lost" in t] == [
         "SITL lost: no state for 0.50 s: disarmed"]
@@ -71,9 +71,9 @@ def test_the_timeout_follows_the_sitls_pace(speed: float, timeout_s: float) -> N
     assert h.node.sitl.timeout_s(FS_DEFAULT_S) == pytest.approx(timeout_s)
     last = h.now
     h.tick(last + timeout_s - 0.01)
-    assert h.node.armed
+    assert h.node.commander.armed
     h.tick(last + timeout_s)
-    assert not h.node.armed and h.node.sitl.lost
+    assert not h.node.commander.armed and h.node.sitl.lost
 
 
 def test_the_timeout_is_a_parameter_and_a_disarmed_loss_is_reported_too() -> None:

@@ -65,16 +65,17 @@ def test_the_default_holds_position_after_five_silent_seconds() -> None:
     heard = h.now
     assert h.node.next_deadline() <= heard + GCS_TMO_DEFAULT_S
     h.observe(5)
-    assert not lost_texts(h.tick(heard + GCS_TMO_DEFAULT_S - 0.01)) and h.node.mission
+    assert not lost_texts(h.tick(heard + GCS_TMO_DEFAULT_S - 0.01)) and h.node.commander.mission
     out = h.tick(heard + GCS_TMO_DEFAULT_S)
     assert lost_texts(out) == ["Ground station lost: no HEARTBEAT for 5.0 s: holding position"]
     assert {x.severity for x in out if x.get_type() == "STATUSTEXT"
             and "Ground station" in str(x.text)} == {m.MAV_SEVERITY_CRITICAL}
-    assert h.node.mode == ARDUSUB_POSHOLD and h.node.armed and h.node.mission is None
+    cmd = h.node.commander
+    assert cmd.mode == ARDUSUB_POSHOLD and cmd.armed and cmd.mission is None
     # the hold point is the hand point where the vehicle is, l ahead of O
     h.observe(6)
     l_m = h.node.controller.cfg.hand_point_l_m
-    np.testing.assert_allclose(h.node.hold_point, [START[0] + l_m, START[1]], atol=1e-6)
+    np.testing.assert_allclose(h.node.commander.hold_point, [START[0] + l_m, START[1]], atol=1e-6)
     assert h.node.next_deadline() > heard + GCS_TMO_DEFAULT_S  # said once, no spinning
 
 
@@ -88,21 +89,22 @@ def test_the_return_is_reported_with_what_the_failsafe_did() -> None:
     # 5 steps of 30 ms flown: the mission time when it tripped is 4 steps in
     assert text.startswith("Ground station back after 12.5 s; failsafe: holding position "
                            "since at mission time 0.1")
-    assert h.node.mode == ARDUSUB_POSHOLD  # the operator takes it from here, as in ArduPilot
+    # the operator takes it from here, as in ArduPilot
+    assert h.node.commander.mode == ARDUSUB_POSHOLD
 
 
 def test_stop_disarms_and_continue_goes_on() -> None:
     stop = flying_the_mission(action=2)
     out = stop.tick(stop.now + GCS_TMO_DEFAULT_S)
     assert lost_texts(out) == ["Ground station lost: no HEARTBEAT for 5.0 s: stopped: disarmed"]
-    assert not stop.node.armed
+    assert not stop.node.commander.armed
     (actuator,) = stop.observe(5).to_sitl
     assert actuator.controls[:2] == [0.0, 0.0]
     go_on = flying_the_mission(action=0)
     out = go_on.tick(go_on.now + GCS_TMO_DEFAULT_S)
     assert lost_texts(out) == ["Ground station lost: no HEARTBEAT for 5.0 s: continuing"]
-    assert go_on.node.armed and go_on.node.mission is not None
-    assert go_on.node.mode == ARDUSUB_AUTO
+    assert go_on.node.commander.armed and go_on.node.commander.mission is not None
+    assert go_on.node.commander.mode == ARDUSUB_AUTO
 
 
 def test_no_heartbeat_ever_heard_never_trips_and_the_timeout_is_a_parameter() -> None:
@@ -111,14 +113,14 @@ def test_no_heartbeat_ever_heard_never_trips_and_the_timeout_is_a_parameter() ->
     assert h.param_set("FS_SITL_TMO", 60.0)
     assert h.set_mode(ARDUSUB_MANUAL).result == m.MAV_RESULT_ACCEPTED
     assert h.arm().result == m.MAV_RESULT_ACCEPTED
-    assert not lost_texts(h.tick(h.now + 59.0)) and h.node.armed
+    assert not lost_texts(h.tick(h.now + 59.0)) and h.node.commander.armed
     assert h.param_set("FS_GCS_TMO", 1.5)
     h.gcs(gcs_heartbeat())
     heard = h.now
     h.tick(heard + 1.49)
-    assert h.node.mode == ARDUSUB_MANUAL
+    assert h.node.commander.mode == ARDUSUB_MANUAL
     assert lost_texts(h.tick(heard + 1.5))
-    assert h.node.mode == ARDUSUB_POSHOLD
+    assert h.node.commander.mode == ARDUSUB_POSHOLD
 
 
 def test_a_vehicles_heartbeat_is_not_a_ground_stations() -> None:
@@ -164,7 +166,7 @@ def test_a_diverging_state_trips_at_the_speed_bound() -> None:
     bound = DIVERGENCE_FACTOR * VEHICLE.max_surge_force_N / VEHICLE.d11
     h = armed_in_auto_holding()
     h.observe(2, nu_r=(0.99 * bound, 0.0, 0.0))
-    assert h.node.armed
+    assert h.node.commander.armed
     out = h.observe(3, nu_r=(1.01 * bound, 0.0, 0.0))
     (text,) = fault_texts(h._to_gcs(out.broadcast))
     assert text.startswith("Numerical fault: state diverging: |u| = ") and "disarmed" in text
@@ -205,7 +207,7 @@ def test_the_sitls_fault_disarms() -> None:
     said = h._to_gcs(h.node.on_sitl_fault(2).broadcast)
     assert fault_texts(said) == [
         "Numerical fault: SITL could not integrate step 2 (state not finite): disarmed"]
-    assert not h.node.armed
+    assert not h.node.commander.armed
 
 
 # --- missions the vehicle can fly --------------------------------------------------------------
@@ -252,7 +254,7 @@ def test_wp_speed_beyond_the_top_speed_is_refused_and_replans_keep_within_it() -
     assert any("beyond the vehicle's top speed" in t for t in statustexts(replies))
     assert h.upload(MISSION) == m.MAV_MISSION_ACCEPTED
     h.param_set("WP_SPEED", 1.0)  # the stored mission is replanned at the new speed
-    assert h.node.plan.times_s[1] == pytest.approx(0.5 / 1.0)
+    assert h.node.commander.plan.times_s[1] == pytest.approx(0.5 / 1.0)
     # lowering the surge limit below what WP_SPEED needs is refused, nothing half-applied
     replies = h.param_set("LIM_SURGE_N", 0.5 * VEHICLE.d11)
     assert any("LIM_SURGE_N refused" in t for t in statustexts(replies))
@@ -271,7 +273,7 @@ def test_a_reposition_beyond_mis_dist_1wp_is_denied() -> None:
                              ORIGIN.lat_deg + 0.1, ORIGIN.lon_deg, 0)
     assert ack.result == m.MAV_RESULT_DENIED
     assert any("over MIS_DIST_1WP 1000 m" in t for t in joined_statustexts(replies))
-    assert h.node.mode == ARDUSUB_MANUAL
+    assert h.node.commander.mode == ARDUSUB_MANUAL
     ack, _ = h.command(m.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan,
                        ORIGIN.lat_deg + 0.001, ORIGIN.lon_deg, 0)
     assert ack.result == m.MAV_RESULT_ACCEPTED

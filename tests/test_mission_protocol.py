@@ -14,21 +14,18 @@ from collections.abc import Callable
 
 import pytest
 
-from autopilot.mavlink.mission_server import (
-    MissionServer,
-    MissionSetCurrentError,
-    mission_current_message,
-    mission_item_reached_message,
-)
+from autopilot.mavlink.mission_server import MissionServer, MissionSetCurrentError
+from autopilot.message_builders import mission_current_message, mission_item_reached_message
 from autopilot.mission_engine import CurrentChanged, ItemReached, MissionComplete, MissionEngine
 from groundstation.mission_client import MissionDownloader, MissionTransferError, MissionUploader
 from tests.mavlink_helpers import GCS_IDS as GCS
-from tests.mavlink_helpers import ORIGIN, from_gcs, m
+from tests.mavlink_helpers import ORIGIN, from_gcs, m, vehicle_status
 from tests.mavlink_helpers import OTHER_GCS_IDS as OTHER_GCS
 from tests.mavlink_helpers import VEHICLE_IDS as VEHICLE
 from wire.codec import Codec, MavlinkMessage, decode_char_field
 from wire.errors import MissionItemError
 from wire.mission_items import INT32_MAX, UINT16_MAX, MissionItem
+from wire.modes import MODE_AUTO
 from wire.planner import plan_mission
 
 
@@ -148,7 +145,7 @@ def make_server(rec: Recorder, items: list[MissionItem] | None = None) -> Missio
         validate=rec.validate,
         on_mission_changed=rec.on_changed,
         on_set_current=rec.on_set_current,
-        running=lambda: None,  # a mission stored, none running: NOT_STARTED
+        status=lambda: vehicle_status(),  # a mission stored, none running: NOT_STARTED
         items=items or (),
     )
 
@@ -491,7 +488,8 @@ def test_engine_events_become_the_messages_that_announce_them() -> None:
     engine.update(10**6)  # long after the end
     server = MissionServer(
         *VEHICLE, validate=lambda items: 0, on_mission_changed=lambda items: None,
-        running=lambda: engine, mission_mode=lambda: 1, items=waypoints(3),
+        status=lambda: vehicle_status(mode=MODE_AUTO, mission_running=True,
+                                      mission_complete=engine.complete), items=waypoints(3),
     )
     out = server.report([ItemReached(1), CurrentChanged(2), ItemReached(2), MissionComplete()])
     assert [o.get_type() for o in out] == [

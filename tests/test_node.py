@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import autopilot.node
+import autopilot.mission_acceptance
 from autopilot.node import AutopilotNode
 from tests.mavlink_helpers import (
     ARDUSUB_AUTO,
@@ -116,7 +116,7 @@ def test_set_mode_message_with_an_unknown_mode_warns_and_keeps_the_mode() -> Non
     h = Harness()
     replies = h.gcs(m.MAVLink_set_mode_message(1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 99))
     assert statustexts(replies)
-    assert h.node.mode == ARDUSUB_MANUAL
+    assert h.node.commander.mode == ARDUSUB_MANUAL
     h.gcs(m.MAVLink_set_mode_message(1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ARDUSUB_POSHOLD))
     assert heartbeat(h, 0.0).custom_mode == ARDUSUB_POSHOLD
 
@@ -146,7 +146,7 @@ def test_arm_param1_other_than_0_or_1_is_denied() -> None:
     h.observe(0)
     ack, _ = h.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 2.0)
     assert ack.result == m.MAV_RESULT_DENIED
-    assert not h.node.armed
+    assert not h.node.commander.armed
 
 
 def test_disarmed_node_commands_zero_without_the_armed_flag() -> None:
@@ -267,8 +267,8 @@ def test_refused_mission_is_acked_with_its_result_and_the_old_one_stays(bad, res
     # the download marks the current item (seq 0, nothing started) in `current`
     assert [replace(it, current=0) for it in h.download()] == MISSION
     assert h.node.mission_server.items == tuple(MISSION)
-    np.testing.assert_allclose(h.node.plan.times_s, MISSION_TIMES, atol=1e-6)
-    assert h.node.plan.seqs == MISSION_SEQS
+    np.testing.assert_allclose(h.node.commander.plan.times_s, MISSION_TIMES, atol=1e-6)
+    assert h.node.commander.plan.seqs == MISSION_SEQS
 
 
 def test_mission_cleared_by_empty_upload_leaves_no_mission() -> None:
@@ -421,13 +421,13 @@ def test_after_a_tick_the_next_deadline_is_in_the_future(with_sitl: bool) -> Non
 
 def test_an_upload_is_planned_once(monkeypatch: pytest.MonkeyPatch) -> None:
     calls = []
-    plan = autopilot.node.plan_mission
-    monkeypatch.setattr(autopilot.node, "plan_mission",
+    plan = autopilot.mission_acceptance.plan_mission
+    monkeypatch.setattr(autopilot.mission_acceptance, "plan_mission",
                         lambda *args: calls.append(args) or plan(*args))
     h = Harness()
     assert h.upload(MISSION) == m.MAV_MISSION_ACCEPTED
     assert len(calls) == 1
-    np.testing.assert_allclose(h.node.plan.times_s, MISSION_TIMES, atol=1e-6)
+    np.testing.assert_allclose(h.node.commander.plan.times_s, MISSION_TIMES, atol=1e-6)
 
 
 def test_mission_start_from_another_mode_enters_auto_and_starts_once() -> None:

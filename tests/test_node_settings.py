@@ -115,9 +115,9 @@ def test_reposition_switches_to_guided_and_holds_there() -> None:
         round(lat * 1e7), round(lon * 1e7), 0.0))
     (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
     assert ack.result == m.MAV_RESULT_ACCEPTED
-    assert h.node.mode == ARDUSUB_GUIDED
+    assert h.node.commander.mode == ARDUSUB_GUIDED
     # degE7 quantisation: 1e-7 deg is about 1.1 cm
-    np.testing.assert_allclose(h.node.hold_point, [10.0, -4.0], atol=0.02)
+    np.testing.assert_allclose(h.node.commander.hold_point, [10.0, -4.0], atol=0.02)
     h.arm()
     tlm = telemetry(h.observe(1))
     assert (tlm["hand_d_x_m"], tlm["hand_d_y_m"]) == pytest.approx((10.0, -4.0), abs=0.02)
@@ -131,7 +131,7 @@ def test_body_frame_target_is_rotated_by_the_heading() -> None:
     h.gcs(m.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, m.MAV_FRAME_BODY_NED, 0b110111111000, 3.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
     hand = np.array([START[0], START[1] + CONTROL.hand_point_l_m])  # l ahead, facing east
-    np.testing.assert_allclose(h.node.hold_point, hand + np.array([0.0, 3.0]), atol=1e-5)
+    np.testing.assert_allclose(h.node.commander.hold_point, hand + np.array([0.0, 3.0]), atol=1e-5)
     replies = h.gcs(m.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, m.MAV_FRAME_LOCAL_ENU, 0, 1.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
     assert any("not supported" in decode_char_field(r.text) for r in replies
@@ -151,7 +151,7 @@ def test_a_late_old_observation_is_ignored_and_a_restart_resets() -> None:
     restart = h.observe(0)  # a restarted SITL counts from 0 again
     (actuator,) = restart.to_sitl  # answered, with no thrust: it waits for an arm
     assert actuator.controls[:2] == [0.0, 0.0]
-    assert not actuator.mode & m.MAV_MODE_FLAG_SAFETY_ARMED and not h.node.armed
+    assert not actuator.mode & m.MAV_MODE_FLAG_SAFETY_ARMED and not h.node.commander.armed
     said = h._to_gcs(restart.broadcast)
     assert any(t.startswith("SITL step jumped to 0: state reset, disarm") for t in
                statustexts(said))

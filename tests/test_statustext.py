@@ -3,7 +3,7 @@ chunk shorter than 50 bytes last) become the texts the vehicle said."""
 
 from __future__ import annotations
 
-from autopilot.mavlink.commands import statustext_message
+from autopilot.message_builders import statustext_message
 from groundstation.statustext import TextJoiner
 from wire.codec import mavlink
 

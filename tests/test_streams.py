@@ -1,4 +1,5 @@
-"""Streams (autopilot.streams): the default rates, MAV_CMD_SET_MESSAGE_INTERVAL per link (MAVLink:
+"""Streams (autopilot.streams; the builders of autopilot.message_builders and
+autopilot.step_record): the default rates, MAV_CMD_SET_MESSAGE_INTERVAL per link (MAVLink:
 interval in us, -1 = off, 0 = the default rate; the interval applies to the link the command came
 on), MESSAGE_INTERVAL (-1 off, 0 not available, else the interval), and the message builders
 against hand-computed numbers (R(psi) for NED velocities, cdeg headings, degE7 positions from the
@@ -15,16 +16,13 @@ import numpy as np
 import pytest
 
 from autopilot.mavlink.commands import CommandParams, CommandRejected
+from autopilot.message_builders import BUILDERS
+from autopilot.outbox import Outbox
 from autopilot.qv import qv_model
-from autopilot.streams import (
-    BUILDERS,
-    SITL_READY,
-    Outbox,
-    Snapshot,
-    Streams,
-    telemetry_message,
-)
+from autopilot.step_record import telemetry_message
+from autopilot.streams import SITL_READY, Streams
 from autopilot.tracking import ControlOutput
+from autopilot.vehicle_status import VehicleStatus
 from tests.mavlink_helpers import (
     DT_US,
     ORIGIN,
@@ -51,10 +49,11 @@ HEARTBEAT, FLOAT_ARRAY = m.MAVLINK_MSG_ID_HEARTBEAT, m.MAVLINK_MSG_ID_DEBUG_FLOA
 
 
 def snapshot(obs: Observation | None = OBS, *, armed: bool = False, dt_us: int = DT_US,
-             mission: bool = True) -> Snapshot:
-    current = (lambda: m.MAVLink_mission_current_message(1, 3, m.MISSION_STATE_ACTIVE, 1)
-               ) if mission else None
-    return Snapshot(obs, 19, armed, ORIGIN, QV, dt_us, current)
+             mission: bool = True) -> VehicleStatus:
+    # with a mission: item 1 of 3 current, running
+    return VehicleStatus(mode=19, armed=armed, origin=ORIGIN, qv=QV, dt_us=dt_us, obs=obs,
+                         mission_items=3 if mission else 0, mission_seq=1,
+                         mission_running=mission)
 
 
 def command(cmd: int, *params: float, link: int | None = 0) -> CommandParams:
@@ -77,7 +76,7 @@ def interval_of(streams: Streams, msg_id: int, link: int = 0, dt_us: int = DT_US
     return msg.interval_us
 
 
-def run(streams: Streams, seconds: float, snap: Snapshot | None = None) -> list[Outbox]:
+def run(streams: Streams, seconds: float, snap: VehicleStatus | None = None) -> list[Outbox]:
     snap = snapshot() if snap is None else snap
     return [streams.tick(k * TICK_S, lambda: snap) for k in range(round(seconds / TICK_S) + 1)]
 
@@ -247,7 +246,7 @@ def test_get_message_interval_is_acked_then_answered_on_the_asking_link() -> Non
 # --- builders ----------------------------------------------------------------------------------
 
 
-def build(msg_id: int, snap: Snapshot | None = None) -> list:
+def build(msg_id: int, snap: VehicleStatus | None = None) -> list:
     """The messages as a ground station decodes them (float32 fields)."""
     tx, rx = Codec(*VEHICLE_IDS), Codec(255, 190)
     snap = snapshot() if snap is None else snap

@@ -1,4 +1,4 @@
-"""Vehicle side of the MAVLink command protocol, plus the HEARTBEAT and STATUSTEXT builders.
+"""Vehicle side of the MAVLink command protocol.
 
 ``CommandHandler`` answers every COMMAND_LONG / COMMAND_INT addressed to this vehicle with exactly
 one COMMAND_ACK that echoes the command id and is targeted at the sender. What a command does is
@@ -14,23 +14,21 @@ MAV_CMD_SET_MESSAGE_INTERVAL). A retransmission (COMMAND_LONG with
 acked again with the first result without running the callback twice.
 
 ``set_mission_current_callback`` is the command route of MAV_CMD_DO_SET_MISSION_CURRENT onto a
-mission server. ``heartbeat_message`` and ``statustext_message`` build those two messages for the
-rest of the autopilot.
+mission server.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Protocol
 
+from autopilot.message_builders import statustext_message
 from wire.codec import MavlinkMessage, addressed_to, enum_name, mavlink
 from wire.errors import WireError
 
 __all__ = [
-    "STATUSTEXT_LEN",
     "CommandCallback",
     "CommandHandler",
     "CommandOutcome",
@@ -38,21 +36,13 @@ __all__ = [
     "CommandRejected",
     "MissionCurrentSetter",
     "command_ack_message",
-    "heartbeat_message",
     "set_mission_current_callback",
-    "statustext_message",
 ]
 
-STATUSTEXT_LEN = 50
-"""Bytes in STATUSTEXT.text."""
 
 _VALID_RESULTS = frozenset(
     v for v in mavlink.enums["MAV_RESULT"] if v != mavlink.MAV_RESULT_ENUM_END
 )
-_VALID_SEVERITIES = frozenset(
-    v for v in mavlink.enums["MAV_SEVERITY"] if v != mavlink.MAV_SEVERITY_ENUM_END
-)
-_VALID_STATES = frozenset(v for v in mavlink.enums["MAV_STATE"] if v != mavlink.MAV_STATE_ENUM_END)
 
 
 class CommandRejected(WireError):
@@ -302,60 +292,3 @@ def set_mission_current_callback(server: MissionCurrentSetter) -> CommandCallbac
         return CommandOutcome(mavlink.MAV_RESULT_ACCEPTED, tuple(messages))
 
     return callback
-
-
-def heartbeat_message(custom_mode: int, armed: bool, system_status: int) -> MavlinkMessage:
-    """HEARTBEAT of this vehicle: MAV_TYPE_SUBMARINE, MAV_AUTOPILOT_ARDUPILOTMEGA.
-
-    ArduPilot's autopilot id makes QGroundControl and MAVProxy decode ``custom_mode`` as an
-    ArduSub mode number. base_mode always has MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, plus
-    MAV_MODE_FLAG_SAFETY_ARMED when armed. ``system_status`` is a MAV_STATE.
-    """
-    if not isinstance(custom_mode, int) or not 0 <= custom_mode <= 0xFFFFFFFF:
-        raise WireError(f"HEARTBEAT.custom_mode must be a uint32, got {custom_mode!r}")
-    if system_status not in _VALID_STATES:
-        raise WireError(
-            f"HEARTBEAT.system_status must be a MAV_STATE, got {system_status!r}"
-        )
-    base_mode = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    if armed:
-        base_mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    return mavlink.MAVLink_heartbeat_message(
-        mavlink.MAV_TYPE_SUBMARINE,
-        mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-        base_mode,
-        custom_mode,
-        system_status,
-        3,  # mavlink_version: fixed by the protocol (common.xml: "not writable by user")
-    )
-
-
-# STATUSTEXT.id of a chunked text: opaque, non-zero, unique per logical text. A module counter is
-# deterministic (no clock, no randomness); it wraps in 1..65535.
-_chunk_ids = itertools.cycle(range(1, 0x10000))
-
-
-def statustext_message(severity: int, text: str) -> list[MavlinkMessage]:
-    """STATUSTEXT message(s) carrying ``text`` (ASCII; other characters become '?').
-
-    Returns a list: one message with id 0 if the text fits in 50 bytes; otherwise 50-byte chunks
-    sharing one non-zero ``id`` with ``chunk_seq`` 0, 1, ... A receiver treats a chunk containing
-    a NUL as the last one, so if the text is an exact multiple of 50 bytes an empty chunk ends it.
-    """
-    if severity not in _VALID_SEVERITIES:
-        raise WireError(f"STATUSTEXT.severity must be a MAV_SEVERITY, got {severity!r}")
-    raw = text.encode("ascii", errors="replace")
-    if len(raw) <= STATUSTEXT_LEN:
-        return [mavlink.MAVLink_statustext_message(severity, raw, 0, 0)]
-    chunks = [raw[i : i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
-    if len(chunks[-1]) == STATUSTEXT_LEN:
-        chunks.append(b"")
-    if len(chunks) > 256:
-        raise WireError(
-            f"STATUSTEXT text of {len(raw)} bytes needs {len(chunks)} chunks; chunk_seq is a uint8"
-        )
-    chunk_id = next(_chunk_ids)
-    return [
-        mavlink.MAVLink_statustext_message(severity, chunk, chunk_id, seq)
-        for seq, chunk in enumerate(chunks)
-    ]

@@ -23,9 +23,10 @@ This is also the MAVLink edge of the mission engine (``autopilot.mission_engine`
 item changes by a ground station's request (``set_current``, which asks the engine through
 ``on_set_current``) or by the engine's own advance (``report_current``, which does not ask it
 back); ``report`` turns the engine's events into the messages that announce them, and
-``mission_state`` reads MAVLink's MISSION_STATE off the engine ``running()`` returns. Items are
-``wire.mission_items.MissionItem``, the encoding the ground station shares. Builders for the
-MISSION_CURRENT and MISSION_ITEM_REACHED messages are at the end.
+``mission_state`` reads MAVLink's MISSION_STATE off the vehicle's status record (``status()``, an
+``autopilot.vehicle_status.VehicleStatus``: whether a mission runs, whether it is complete, the
+mode). Items are ``wire.mission_items.MissionItem``, the encoding the ground station shares; the
+MISSION_CURRENT and MISSION_ITEM_REACHED builders are ``autopilot.message_builders``'.
 """
 
 from __future__ import annotations
@@ -34,14 +35,20 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from autopilot.mavlink.commands import statustext_message
+from autopilot.message_builders import (
+    mission_current_message,
+    mission_item_reached_message,
+    mission_mode,
+    mission_state,
+    statustext_message,
+)
 from autopilot.mission_engine import (
     CurrentChanged,
     Event,
     ItemReached,
     MissionComplete,
-    MissionEngine,
 )
+from autopilot.vehicle_status import VehicleStatus
 from wire.codec import MavlinkMessage, addressed_to, enum_name, mavlink
 from wire.errors import MissionItemError, WireError
 from wire.mission_items import (
@@ -59,8 +66,6 @@ __all__ = [
     "MissionSetCurrentError",
     "SetCurrent",
     "Validator",
-    "mission_current_message",
-    "mission_item_reached_message",
 ]
 
 MAX_ITEMS = UINT16_MAX - 1
@@ -123,8 +128,7 @@ class MissionServer:
         validate: Validator,
         on_mission_changed: MissionChanged,
         on_set_current: SetCurrent | None = None,
-        running: Callable[[], MissionEngine | None] | None = None,
-        mission_mode: Callable[[], int] | None = None,
+        status: Callable[[], VehicleStatus] | None = None,
         items: Sequence[MissionItem] = (),
         item_timeout_s: float = 0.5,
         max_retries: int = 5,
@@ -140,8 +144,7 @@ class MissionServer:
         self._validate = validate
         self._on_mission_changed = on_mission_changed
         self._on_set_current = on_set_current
-        self._running = running
-        self._mission_mode = mission_mode
+        self._status = status
         self._items = _checked_sequence(items)
         self._current = 0
         self._item_timeout_s = item_timeout_s
@@ -219,23 +222,20 @@ class MissionServer:
 
     def mission_state(self) -> int:
         """MISSION_STATE of the stored mission: NO_MISSION without items, else that of the
-        mission engine ``running()`` returns (NOT_STARTED if none; UNKNOWN if not told)."""
-        if not self._items:
-            return mavlink.MISSION_STATE_NO_MISSION
-        if self._running is None:
-            return mavlink.MISSION_STATE_UNKNOWN
-        engine = self._running()
-        if engine is None:
-            return mavlink.MISSION_STATE_NOT_STARTED
-        return mavlink.MISSION_STATE_COMPLETE if engine.complete else mavlink.MISSION_STATE_ACTIVE
+        mission the vehicle's status tells of (NOT_STARTED if none runs; UNKNOWN if not told)."""
+        return mission_state(len(self._items), self._vehicle_status())
 
     def mission_current(self) -> MavlinkMessage:
-        """MISSION_CURRENT for the stored mission, with ``mission_state()`` and ``mission_mode()``
-        (0, unknown, if not given)."""
-        mode = 0 if self._mission_mode is None else self._mission_mode()
+        """MISSION_CURRENT for the stored mission, with ``mission_state()`` and the status's
+        mission mode (0, unknown, if not told)."""
+        status = self._vehicle_status()
         return mission_current_message(
-            self._current, len(self._items), self.mission_state(), mode
+            self._current, len(self._items), mission_state(len(self._items), status),
+            mission_mode(status)
         )
+
+    def _vehicle_status(self) -> VehicleStatus | None:
+        return None if self._status is None else self._status()
 
     # --- protocol ----------------------------------------------------------------------------
 
@@ -413,29 +413,3 @@ def _checked_sequence(items: Sequence[MissionItem]) -> tuple[MissionItem, ...]:
                 f"mission item {index}: mission_type must be MAV_MISSION_TYPE_MISSION"
             )
     return tuple(items)
-
-
-def mission_current_message(
-    seq: int, total: int, mission_state: int, mission_mode: int = 0
-) -> MavlinkMessage:
-    """MISSION_CURRENT: current item ``seq`` of a mission of ``total`` items (0 -> "no mission",
-    sent as UINT16_MAX per the message definition), ``mission_state`` a MISSION_STATE, and
-    ``mission_mode`` 0 unknown / 1 in mission mode / 2 suspended."""
-    if mission_state not in mavlink.enums["MISSION_STATE"] or (
-        mission_state == mavlink.MISSION_STATE_ENUM_END
-    ):
-        raise MissionError(
-            f"MISSION_CURRENT.mission_state must be a MISSION_STATE, got {mission_state!r}"
-        )
-    if not 0 <= total < UINT16_MAX:
-        raise MissionError(f"MISSION_CURRENT.total must be in 0..{UINT16_MAX - 1}, got {total}")
-    return mavlink.MAVLink_mission_current_message(
-        seq, total if total > 0 else UINT16_MAX, mission_state, mission_mode
-    )
-
-
-def mission_item_reached_message(seq: int) -> MavlinkMessage:
-    """MISSION_ITEM_REACHED for item ``seq`` (broadcast whenever a new item is reached)."""
-    if not 0 <= seq <= UINT16_MAX:
-        raise MissionError(f"MISSION_ITEM_REACHED.seq must be in 0..{UINT16_MAX}, got {seq}")
-    return mavlink.MAVLink_mission_item_reached_message(seq)

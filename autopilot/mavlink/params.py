@@ -22,7 +22,7 @@ import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
-from autopilot.mavlink.commands import statustext_message
+from autopilot.message_builders import statustext_message
 from wire.codec import (
     MavlinkMessage,
     addressed_to,
