@@ -11,7 +11,8 @@ import math
 import select
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,10 +30,10 @@ from wire.cli import (
 from wire.codec import Codec, mavlink
 from wire.errors import MessageError, VehicleFileError
 from wire.links import Address, LinkSpec, UdpLink, spin_for
-from wire.messages import decode_actuator, dt_to_usec
+from wire.messages import dt_to_usec
 from wire.shutdown import stop_requested_flag
-from wire.signing import Signing, Verdict, refusal_message
-from wire.vehicle import load_vehicle
+from wire.signing import Signing, refusal_message
+from wire.vehicle import Vehicle, load_vehicle
 
 SITL_SYSTEM_ID = 1  # instance 0's: `--instance N` makes it N + 1, its vehicle's
 SITL_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # not the autopilot (1)
@@ -72,132 +73,167 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+@dataclass(frozen=True)
+class _Setup:
+    vehicle: Vehicle
+    sim: LockstepSimulator
+    dt_s: float
+    signing: Signing | None
+
+
+def _setup(args: argparse.Namespace) -> _Setup:
+    """The simulator the command line asks for; raises VehicleFileError, MessageError or
+    ValueError for a bad argument."""
+    vehicle = load_vehicle(args.vehicle)
+    dt_us = dt_to_usec(args.dt)
+    if args.gm_sigma < 0:
+        raise ValueError(f"--gm-sigma must be >= 0 (0: constant current), got {args.gm_sigma}")
+    gm = GaussMarkovParams(args.gm_sigma, args.gm_tau) if args.gm_sigma > 0 else None
+    field = CurrentField(args.current, gm, seed=args.seed)
+    plant = Plant.from_vehicle(vehicle, args.integrator)
+    dt_s = dt_us * 1e-6
+
+    def current_at(k: int) -> np.ndarray:
+        # the simulator asks once per step, in step order (a step is never recomputed)
+        value = field.value()
+        field.advance(dt_s)
+        return value
+
+    signing = (Signing.from_key_file(args.signing_key_file)
+               if args.signing_key_file is not None else None)
+    sim = LockstepSimulator(
+        initial_state(vehicle, args.start), dt_us,
+        lambda k, x, f, v: plant.step_floats(k * dt_s, tuple(x), f[0], f[1], float(v[0]),
+                                             float(v[1]), dt_s), current_at,
+        vehicle.limits, speed=args.speed, publish_truth=bool(args.truth),
+    )
+    return _Setup(vehicle, sim, dt_s, signing)
+
+
+def _say(text: str) -> None:
+    print(f"sitl: {text}", file=sys.stderr, flush=True)
+
+
+class _Shell:
+    """The UDP shell around the lockstep simulator: its link, the autopilot's watch, the loop."""
+
+    def __init__(self, setup: _Setup, listen: Address, system_id: int,
+                 truth: list[Address]) -> None:
+        self.sim = setup.sim
+        self.truth = truth
+        self.outgoing: list[Outgoing] = []
+        self.watch = AutopilotWatch(PEER_TIMEOUT_S)  # says when the autopilot falls silent
+        self.last_sent_s = -math.inf  # when a state last went out
+        self.faults_told = 0
+        # one autopilot at a time; another takes over once it falls silent (raises OSError)
+        self.link = UdpLink(LinkSpec("udpin", *listen),
+                            Codec(system_id, SITL_COMPONENT_ID, signing=setup.signing),
+                            peer_hold_s=PEER_TIMEOUT_S, on_peer=self._on_peer,
+                            on_refused=self._on_refused,
+                            on_signing_refused=lambda addr, verdict: print(
+                                refusal_message("sitl", verdict, addr), file=sys.stderr,
+                                flush=True))
+
+    def _on_peer(self, addr: Address) -> None:
+        _say(f"autopilot at {addr[0]}:{addr[1]}")
+        self.outgoing.append(self.sim.start(time.monotonic()))
+
+    def _on_refused(self, addr: Address) -> None:
+        peer = self.link.peer
+        assert peer is not None
+        _say(f"ignoring {addr[0]}:{addr[1]}: serving the autopilot at {peer[0]}:{peer[1]}")
+
+    def _timeout_s(self) -> float:
+        due = self.sim.next_deadline()
+        deadline = min(math.inf if due is None else due, self.link.flush_deadline())
+        timeout = 0.5 if deadline == math.inf else max(0.0, deadline - time.monotonic())
+        # a lockstep running hot: the command is polled for a little before the loop sleeps
+        if (self.sim.speed == 0.0 and time.monotonic() - self.last_sent_s < HOT_S
+                and spin_for(self.link.sock, SPIN_S)):
+            timeout = 0.0
+        return min(timeout, 0.5)
+
+    def _receive(self) -> None:
+        link = self.link
+        for msg in (msgs := link.receive(1)):  # one a turn: no failed read a step
+            self.outgoing.append(self.sim.on_message(msg, time.monotonic()))
+        for out in self.outgoing:  # the next state at once, before the bookkeeping
+            for msg in out.to_autopilot:
+                link.send(msg)
+                self.last_sent_s = time.monotonic()
+            out.to_autopilot.clear()
+        back_s = self.watch.heard(time.monotonic()) if msgs else None
+        if back_s is not None:
+            _say(f"an autopilot again after {back_s:.1f} s of silence")
+
+    def _keep_time(self) -> None:
+        sim, peer = self.sim, self.link.peer
+        if peer is not None:
+            self.outgoing.append(sim.tick(time.monotonic()))
+            silent_s = self.watch.check(time.monotonic())
+            if silent_s is not None:
+                _say(f"autopilot at {peer[0]}:{peer[1]} silent for {silent_s:.1f} s at step "
+                     f"{sim.k}: waiting for an autopilot")
+        if sim.stats.faults != self.faults_told:
+            self.faults_told = sim.stats.faults
+            _say(f"step {sim.k} not taken: its state would not be finite "
+                 f"({self.faults_told} so far)")
+
+    def _send(self) -> None:
+        now = time.monotonic()
+        for out in self.outgoing:
+            for text in out.said:
+                print(f"sitl: {text}", file=sys.stderr)
+            for msg in out.to_autopilot:
+                self.link.send(msg)
+            for msg in out.to_truth:  # per-step records: queued, several to a datagram
+                self.link.queue_to(msg, self.truth, now)
+        self.outgoing.clear()
+        self.link.flush(now)
+
+    def run(self, stop_requested: Callable[[], bool], max_steps: int | None) -> None:
+        while not stop_requested():
+            if max_steps is not None and self.sim.k >= max_steps:
+                break
+            try:
+                readable, _, _ = select.select([self.link.sock], [], [], self._timeout_s())
+            except InterruptedError:
+                continue
+            if readable:
+                self._receive()
+            self._keep_time()
+            self._send()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(
         join_negative_values(sys.argv[1:] if argv is None else argv, ("--current", "--start")))
     if args.listen is None:
         args.listen = ("127.0.0.1", instance_sitl_port(args.instance))
     try:
-        vehicle = load_vehicle(args.vehicle)
-        dt_us = dt_to_usec(args.dt)
-        if args.gm_sigma < 0:
-            raise ValueError(f"--gm-sigma must be >= 0 (0: constant current), got {args.gm_sigma}")
-        gm = GaussMarkovParams(args.gm_sigma, args.gm_tau) if args.gm_sigma > 0 else None
-        field = CurrentField(args.current, gm, seed=args.seed)
-        plant = Plant.from_vehicle(vehicle, args.integrator)
-        dt_s = dt_us * 1e-6
-
-        def current_at(k: int) -> np.ndarray:
-            # the simulator asks once per step, in step order (a step is never recomputed)
-            value = field.value()
-            field.advance(dt_s)
-            return value
-
-        signing = (Signing.from_key_file(args.signing_key_file)
-                   if args.signing_key_file is not None else None)
-        sim = LockstepSimulator(
-            initial_state(vehicle, args.start), dt_us,
-            lambda k, x, f, v: plant.step_floats(k * dt_s, tuple(x), f[0], f[1], float(v[0]),
-                                                 float(v[1]), dt_s), current_at,
-            vehicle.limits, speed=args.speed, publish_truth=bool(args.truth),
-        )
+        setup = _setup(args)
     except (VehicleFileError, MessageError, ValueError) as exc:
         print(f"sitl: {exc}", file=sys.stderr)
         return 2
-    outgoing: list[Outgoing] = []
-
-    def on_peer(addr: Address) -> None:
-        print(f"sitl: autopilot at {addr[0]}:{addr[1]}", file=sys.stderr, flush=True)
-        outgoing.append(sim.start(time.monotonic()))
-
-    def on_refused(addr: Address) -> None:
-        peer = link.peer
-        assert peer is not None
-        print(f"sitl: ignoring {addr[0]}:{addr[1]}: serving the autopilot at "
-              f"{peer[0]}:{peer[1]}", file=sys.stderr, flush=True)
-
-    def on_signing_refused(addr: Address, verdict: Verdict) -> None:
-        print(refusal_message("sitl", verdict, addr), file=sys.stderr, flush=True)
-
     try:
-        # one autopilot at a time; another takes over once it falls silent
-        link = UdpLink(LinkSpec("udpin", *args.listen),
-                       Codec(instance_system_id(args.instance), SITL_COMPONENT_ID,
-                             signing=signing),
-                       peer_hold_s=PEER_TIMEOUT_S, on_peer=on_peer, on_refused=on_refused,
-                       on_signing_refused=on_signing_refused)
+        shell = _Shell(setup, args.listen, instance_system_id(args.instance), args.truth)
     except OSError as exc:
         print(f"sitl: cannot listen on {args.listen[0]}:{args.listen[1]}: {exc.strerror}",
               file=sys.stderr)
         return 2
     stop_requested = stop_requested_flag()
-    watch = AutopilotWatch(PEER_TIMEOUT_S)  # says when the autopilot falls silent
-    host, port = link.address
-    print(f"sitl: {vehicle.name} listening on {host}:{port}, dt {dt_s} s, speed {args.speed}",
-          file=sys.stderr, flush=True)
-    faults_told = 0
-    last_sent_s = -math.inf  # when a state last went out
+    host, port = shell.link.address
+    sim = setup.sim
+    _say(f"{setup.vehicle.name} listening on {host}:{port}, dt {setup.dt_s} s, "
+         f"speed {args.speed}")
     try:
-        while not stop_requested():
-            if args.max_steps is not None and sim.k >= args.max_steps:
-                break
-            due = sim.next_deadline()
-            deadline = min(math.inf if due is None else due, link.flush_deadline())
-            timeout = 0.5 if deadline == math.inf else max(0.0, deadline - time.monotonic())
-            # a lockstep running hot: the command is polled for a little before the loop sleeps
-            if (sim.speed == 0.0 and time.monotonic() - last_sent_s < HOT_S
-                    and spin_for(link.sock, SPIN_S)):
-                timeout = 0.0
-            try:
-                readable, _, _ = select.select([link.sock], [], [], min(timeout, 0.5))
-            except InterruptedError:
-                continue
-            if readable:
-                for msg in (msgs := link.receive(1)):  # one a turn: no failed read a step
-                    if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
-                        try:
-                            outgoing.append(sim.on_command(decode_actuator(msg),
-                                                           time.monotonic()))
-                        except MessageError as exc:
-                            print(f"sitl: ignored command: {exc}", file=sys.stderr)
-                for out in outgoing:  # the next state at once, before the bookkeeping
-                    for msg in out.to_autopilot:
-                        link.send(msg)
-                        last_sent_s = time.monotonic()
-                    out.to_autopilot.clear()
-                back_s = watch.heard(time.monotonic()) if msgs else None
-                if back_s is not None:
-                    print(f"sitl: an autopilot again after {back_s:.1f} s of silence",
-                          file=sys.stderr, flush=True)
-            if link.peer is not None:
-                outgoing.append(sim.tick(time.monotonic()))
-                silent_s = watch.check(time.monotonic())
-                if silent_s is not None:
-                    print(f"sitl: autopilot at {link.peer[0]}:{link.peer[1]} silent for "
-                          f"{silent_s:.1f} s at step {sim.k}: waiting for an autopilot",
-                          file=sys.stderr, flush=True)
-            if sim.stats.faults != faults_told:
-                faults_told = sim.stats.faults
-                print(f"sitl: step {sim.k} not taken: its state would not be finite "
-                      f"({faults_told} so far)", file=sys.stderr, flush=True)
-            now = time.monotonic()
-            for out in outgoing:
-                for msg in out.to_autopilot:
-                    link.send(msg)
-                for msg in out.to_truth:  # per-step records: queued, several to a datagram
-                    link.queue_to(msg, args.truth, now)
-            outgoing.clear()
-            link.flush(now)
+        shell.run(stop_requested, args.max_steps)
     finally:
-        link.close()
-        if signing is not None:
-            signing.close()  # the last timestamp, for the next start
-        latency = sim.stats.command_latency
-        said = "" if latency.n == 0 else (
-            f", command latency p50 {latency.percentile_s(50) * 1e3:.3f} ms "
-            f"p99 {latency.percentile_s(99) * 1e3:.3f} ms")
-        print(f"sitl: stopped at step {sim.k} (t = {sim.k * dt_s:.2f} s), "
-              f"{sim.stats.resends} resends{said}", file=sys.stderr, flush=True)
+        shell.link.close()
+        if setup.signing is not None:
+            setup.signing.close()  # the last timestamp, for the next start
+        _say(f"stopped at step {sim.k} (t = {sim.k * setup.dt_s:.2f} s), "
+             f"{sim.stats.resends} resends{sim.stats.latency_text()}")
     return 0
 
 

@@ -20,8 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl.latency_histogram import LatencyHistogram
+from wire.codec import MavlinkMessage
+from wire.errors import MessageError
 from wire.messages import (
     ActuatorCommand,
+    decode_actuator,
     dt_message,
     fault_message,
     full_scale_messages,
@@ -41,10 +44,20 @@ class LockstepStats:
     command_latency: LatencyHistogram = field(default_factory=LatencyHistogram)
 
 
+    def latency_text(self) -> str:
+        """The command latency's p50 and p99, for the stop line ("" before any was measured)."""
+        latency = self.command_latency
+        p50, p99 = latency.percentile_s(50), latency.percentile_s(99)
+        if p50 is None or p99 is None:
+            return ""
+        return f", command latency p50 {p50 * 1e3:.3f} ms p99 {p99 * 1e3:.3f} ms"
+
+
 @dataclass
 class Outgoing:
     to_autopilot: list = field(default_factory=list)
     to_truth: list = field(default_factory=list)
+    said: list[str] = field(default_factory=list)  # lines for the process to print
 
 
 StepFn = Callable[..., Sequence[float]]
@@ -95,6 +108,17 @@ class LockstepSimulator:
     def start(self, now_s: float) -> Outgoing:
         """The autopilot is known: tell it the step and the pace, send it the current state."""
         return self._send_state(now_s, announce=True)
+
+    def on_message(self, msg: MavlinkMessage, now_s: float) -> Outgoing:
+        """One message from the autopilot: HIL_ACTUATOR_CONTROLS is its command (one that
+        cannot be decoded is dropped, and said); the rest is not the lockstep's."""
+        if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+            return Outgoing()
+        try:
+            cmd = decode_actuator(msg)
+        except MessageError as exc:
+            return Outgoing(said=[f"ignored command: {exc}"])
+        return self.on_command(cmd, now_s)
 
     def on_command(self, cmd: ActuatorCommand, now_s: float) -> Outgoing:
         out = Outgoing()
