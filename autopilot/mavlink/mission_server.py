@@ -42,12 +42,7 @@ from autopilot.message_builders import (
     mission_state,
     statustext_message,
 )
-from autopilot.mission_engine import (
-    CurrentChanged,
-    Event,
-    ItemReached,
-    MissionComplete,
-)
+from autopilot.mission_engine import CurrentChanged, Event, ItemReached, MissionComplete
 from autopilot.vehicle_status import VehicleStatus
 from wire.codec import MavlinkMessage, addressed_to, enum_name, mavlink
 from wire.errors import MissionItemError, WireError
@@ -137,8 +132,7 @@ class MissionServer:
         if item_timeout_s <= 0 or max_retries < 0 or not 0 <= max_items <= UINT16_MAX:
             raise MissionError(
                 "MissionServer needs item_timeout_s > 0, max_retries >= 0 and max_items in "
-                f"0..{UINT16_MAX}; got {item_timeout_s}, {max_retries}, {max_items}"
-            )
+                f"0..{UINT16_MAX}; got {item_timeout_s}, {max_retries}, {max_items}")
         self._system_id = system_id
         self._component_id = component_id
         self._validate = validate
@@ -215,9 +209,8 @@ class MissionServer:
                     out.append(mission_item_reached_message(seq))
                 case MissionComplete():
                     out.append(self.mission_current())
-                    out += statustext_message(
-                        mavlink.MAV_SEVERITY_INFO, "Mission complete: station keeping at last point"
-                    )
+                    out += statustext_message(mavlink.MAV_SEVERITY_INFO,
+                                              "Mission complete: station keeping at last point")
         return out
 
     def mission_state(self) -> int:
@@ -228,11 +221,9 @@ class MissionServer:
     def mission_current(self) -> MavlinkMessage:
         """MISSION_CURRENT for the stored mission, with ``mission_state()`` and the status's
         mission mode (0, unknown, if not told)."""
-        status = self._vehicle_status()
-        return mission_current_message(
-            self._current, len(self._items), mission_state(len(self._items), status),
-            mission_mode(status)
-        )
+        status, items = self._vehicle_status(), len(self._items)
+        return mission_current_message(self._current, items, mission_state(items, status),
+                                       mission_mode(status))
 
     def _vehicle_status(self) -> VehicleStatus | None:
         return None if self._status is None else self._status()
@@ -258,22 +249,17 @@ class MissionServer:
             return []
         if up.retries >= self._max_retries:
             self._upload = None
-            return [
-                mission_ack_message(
-                    up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED, MISSION_TYPE
-                ),
-                *statustext_message(
-                    mavlink.MAV_SEVERITY_WARNING,
-                    f"Upload cancelled at item {len(up.items)}: mission kept"),
-            ]
+            return [mission_ack_message(up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED,
+                                        MISSION_TYPE),
+                    *statustext_message(mavlink.MAV_SEVERITY_WARNING,
+                                        f"Upload cancelled at item {len(up.items)}: mission kept")]
         up.retries += 1
         up.last_sent_s = now_s
         return [self._request(up)]
 
     def _request(self, up: _Upload) -> MavlinkMessage:
-        return mavlink.MAVLink_mission_request_int_message(
-            up.partner[0], up.partner[1], len(up.items), MISSION_TYPE
-        )
+        return mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1],
+                                                           len(up.items), MISSION_TYPE)
 
     def _replace(self, items: tuple[MissionItem, ...]) -> int:
         """Ask the validator; on acceptance store ``items`` and tell the caller. Returns result."""
@@ -361,11 +347,8 @@ class MissionServer:
         if msg.mission_type != MISSION_TYPE:
             return [mission_ack_message(sender, mavlink.MAV_MISSION_UNSUPPORTED, msg.mission_type),
                     *_unsupported_type_text(msg.mission_type)]
-        return [
-            mavlink.MAVLink_mission_count_message(
-                sender[0], sender[1], len(self._items), MISSION_TYPE
-            )
-        ]
+        return [mavlink.MAVLink_mission_count_message(sender[0], sender[1], len(self._items),
+                                                      MISSION_TYPE)]
 
     def _on_request(self, msg: MavlinkMessage, now_s: float) -> list[MavlinkMessage]:
         sender = _sender(msg)
@@ -409,7 +392,6 @@ def _checked_sequence(items: Sequence[MissionItem]) -> tuple[MissionItem, ...]:
         if not isinstance(item, MissionItem) or item.seq != index:
             raise MissionError(f"mission item {index} must be a MissionItem with seq {index}")
         if item.mission_type != MISSION_TYPE:
-            raise MissionError(
-                f"mission item {index}: mission_type must be MAV_MISSION_TYPE_MISSION"
-            )
+            raise MissionError(f"mission item {index}: mission_type must be "
+                               "MAV_MISSION_TYPE_MISSION")
     return tuple(items)
