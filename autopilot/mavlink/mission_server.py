@@ -23,9 +23,10 @@ This is also the MAVLink edge of the mission engine (``autopilot.mission_engine`
 item changes by a ground station's request (``set_current``, which asks the engine through
 ``on_set_current``) or by the engine's own advance (``report_current``, which does not ask it
 back); ``report`` turns the engine's events into the messages that announce them, and
-``mission_state`` reads MAVLink's MISSION_STATE off the engine ``running()`` returns. Items are
-``wire.mission_items.MissionItem``, the encoding the ground station shares. Builders for the
-MISSION_CURRENT and MISSION_ITEM_REACHED messages are at the end.
+``mission_state`` reads MAVLink's MISSION_STATE off the vehicle's status record (``status()``, an
+``autopilot.vehicle_status.VehicleStatus``: whether a mission runs, whether it is complete, the
+mode). Items are ``wire.mission_items.MissionItem``, the encoding the ground station shares; the
+MISSION_CURRENT and MISSION_ITEM_REACHED builders are ``autopilot.message_builders``'.
 """
 
 from __future__ import annotations
@@ -34,14 +35,15 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from autopilot.mavlink.commands import statustext_message
-from autopilot.mission_engine import (
-    CurrentChanged,
-    Event,
-    ItemReached,
-    MissionComplete,
-    MissionEngine,
+from autopilot.message_builders import (
+    mission_current_message,
+    mission_item_reached_message,
+    mission_mode,
+    mission_state,
+    statustext_message,
 )
+from autopilot.mission_engine import CurrentChanged, Event, ItemReached, MissionComplete
+from autopilot.vehicle_status import VehicleStatus
 from wire.codec import MavlinkMessage, addressed_to, enum_name, mavlink
 from wire.errors import MissionItemError, WireError
 from wire.mission_items import (
@@ -59,8 +61,6 @@ __all__ = [
     "MissionSetCurrentError",
     "SetCurrent",
     "Validator",
-    "mission_current_message",
-    "mission_item_reached_message",
 ]
 
 MAX_ITEMS = UINT16_MAX - 1
@@ -123,8 +123,7 @@ class MissionServer:
         validate: Validator,
         on_mission_changed: MissionChanged,
         on_set_current: SetCurrent | None = None,
-        running: Callable[[], MissionEngine | None] | None = None,
-        mission_mode: Callable[[], int] | None = None,
+        status: Callable[[], VehicleStatus] | None = None,
         items: Sequence[MissionItem] = (),
         item_timeout_s: float = 0.5,
         max_retries: int = 5,
@@ -133,15 +132,13 @@ class MissionServer:
         if item_timeout_s <= 0 or max_retries < 0 or not 0 <= max_items <= UINT16_MAX:
             raise MissionError(
                 "MissionServer needs item_timeout_s > 0, max_retries >= 0 and max_items in "
-                f"0..{UINT16_MAX}; got {item_timeout_s}, {max_retries}, {max_items}"
-            )
+                f"0..{UINT16_MAX}; got {item_timeout_s}, {max_retries}, {max_items}")
         self._system_id = system_id
         self._component_id = component_id
         self._validate = validate
         self._on_mission_changed = on_mission_changed
         self._on_set_current = on_set_current
-        self._running = running
-        self._mission_mode = mission_mode
+        self._status = status
         self._items = _checked_sequence(items)
         self._current = 0
         self._item_timeout_s = item_timeout_s
@@ -212,30 +209,24 @@ class MissionServer:
                     out.append(mission_item_reached_message(seq))
                 case MissionComplete():
                     out.append(self.mission_current())
-                    out += statustext_message(
-                        mavlink.MAV_SEVERITY_INFO, "Mission complete: station keeping at last point"
-                    )
+                    out += statustext_message(mavlink.MAV_SEVERITY_INFO,
+                                              "Mission complete: station keeping at last point")
         return out
 
     def mission_state(self) -> int:
         """MISSION_STATE of the stored mission: NO_MISSION without items, else that of the
-        mission engine ``running()`` returns (NOT_STARTED if none; UNKNOWN if not told)."""
-        if not self._items:
-            return mavlink.MISSION_STATE_NO_MISSION
-        if self._running is None:
-            return mavlink.MISSION_STATE_UNKNOWN
-        engine = self._running()
-        if engine is None:
-            return mavlink.MISSION_STATE_NOT_STARTED
-        return mavlink.MISSION_STATE_COMPLETE if engine.complete else mavlink.MISSION_STATE_ACTIVE
+        mission the vehicle's status tells of (NOT_STARTED if none runs; UNKNOWN if not told)."""
+        return mission_state(len(self._items), self._vehicle_status())
 
     def mission_current(self) -> MavlinkMessage:
-        """MISSION_CURRENT for the stored mission, with ``mission_state()`` and ``mission_mode()``
-        (0, unknown, if not given)."""
-        mode = 0 if self._mission_mode is None else self._mission_mode()
-        return mission_current_message(
-            self._current, len(self._items), self.mission_state(), mode
-        )
+        """MISSION_CURRENT for the stored mission, with ``mission_state()`` and the status's
+        mission mode (0, unknown, if not told)."""
+        status, items = self._vehicle_status(), len(self._items)
+        return mission_current_message(self._current, items, mission_state(items, status),
+                                       mission_mode(status))
+
+    def _vehicle_status(self) -> VehicleStatus | None:
+        return None if self._status is None else self._status()
 
     # --- protocol ----------------------------------------------------------------------------
 
@@ -258,22 +249,17 @@ class MissionServer:
             return []
         if up.retries >= self._max_retries:
             self._upload = None
-            return [
-                mission_ack_message(
-                    up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED, MISSION_TYPE
-                ),
-                *statustext_message(
-                    mavlink.MAV_SEVERITY_WARNING,
-                    f"Upload cancelled at item {len(up.items)}: mission kept"),
-            ]
+            return [mission_ack_message(up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED,
+                                        MISSION_TYPE),
+                    *statustext_message(mavlink.MAV_SEVERITY_WARNING,
+                                        f"Upload cancelled at item {len(up.items)}: mission kept")]
         up.retries += 1
         up.last_sent_s = now_s
         return [self._request(up)]
 
     def _request(self, up: _Upload) -> MavlinkMessage:
-        return mavlink.MAVLink_mission_request_int_message(
-            up.partner[0], up.partner[1], len(up.items), MISSION_TYPE
-        )
+        return mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1],
+                                                           len(up.items), MISSION_TYPE)
 
     def _replace(self, items: tuple[MissionItem, ...]) -> int:
         """Ask the validator; on acceptance store ``items`` and tell the caller. Returns result."""
@@ -361,11 +347,8 @@ class MissionServer:
         if msg.mission_type != MISSION_TYPE:
             return [mission_ack_message(sender, mavlink.MAV_MISSION_UNSUPPORTED, msg.mission_type),
                     *_unsupported_type_text(msg.mission_type)]
-        return [
-            mavlink.MAVLink_mission_count_message(
-                sender[0], sender[1], len(self._items), MISSION_TYPE
-            )
-        ]
+        return [mavlink.MAVLink_mission_count_message(sender[0], sender[1], len(self._items),
+                                                      MISSION_TYPE)]
 
     def _on_request(self, msg: MavlinkMessage, now_s: float) -> list[MavlinkMessage]:
         sender = _sender(msg)
@@ -409,33 +392,6 @@ def _checked_sequence(items: Sequence[MissionItem]) -> tuple[MissionItem, ...]:
         if not isinstance(item, MissionItem) or item.seq != index:
             raise MissionError(f"mission item {index} must be a MissionItem with seq {index}")
         if item.mission_type != MISSION_TYPE:
-            raise MissionError(
-                f"mission item {index}: mission_type must be MAV_MISSION_TYPE_MISSION"
-            )
+            raise MissionError(f"mission item {index}: mission_type must be "
+                               "MAV_MISSION_TYPE_MISSION")
     return tuple(items)
-
-
-def mission_current_message(
-    seq: int, total: int, mission_state: int, mission_mode: int = 0
-) -> MavlinkMessage:
-    """MISSION_CURRENT: current item ``seq`` of a mission of ``total`` items (0 -> "no mission",
-    sent as UINT16_MAX per the message definition), ``mission_state`` a MISSION_STATE, and
-    ``mission_mode`` 0 unknown / 1 in mission mode / 2 suspended."""
-    if mission_state not in mavlink.enums["MISSION_STATE"] or (
-        mission_state == mavlink.MISSION_STATE_ENUM_END
-    ):
-        raise MissionError(
-            f"MISSION_CURRENT.mission_state must be a MISSION_STATE, got {mission_state!r}"
-        )
-    if not 0 <= total < UINT16_MAX:
-        raise MissionError(f"MISSION_CURRENT.total must be in 0..{UINT16_MAX - 1}, got {total}")
-    return mavlink.MAVLink_mission_current_message(
-        seq, total if total > 0 else UINT16_MAX, mission_state, mission_mode
-    )
-
-
-def mission_item_reached_message(seq: int) -> MavlinkMessage:
-    """MISSION_ITEM_REACHED for item ``seq`` (broadcast whenever a new item is reached)."""
-    if not 0 <= seq <= UINT16_MAX:
-        raise MissionError(f"MISSION_ITEM_REACHED.seq must be in 0..{UINT16_MAX}, got {seq}")
-    return mavlink.MAVLink_mission_item_reached_message(seq)
