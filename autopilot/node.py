@@ -263,7 +263,7 @@ class AutopilotNode:
         status = {
             "mission_time_s": 0.0 if cmd.mission is None else cmd.mission.time_s(obs.step),
             "mission_seq": missions.current_seq, "mission_state": missions.mission_state(),
-            "controller": LAW_NAMES.index(ctrl.law), "mode": cmd.mode, "armed": cmd.armed}
+            "law": LAW_NAMES.index(ctrl.law), "mode": cmd.mode, "armed": cmd.armed}
         psi_unwrapped = self._psi_unwrapped
 
         def record() -> MavlinkMessage:

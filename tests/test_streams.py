@@ -326,7 +326,7 @@ def test_the_receive_counters_are_in_sys_status_and_named_values() -> None:
 def test_the_per_step_record_carries_the_controller_only_when_one_ran() -> None:
     diag = type("Diag", (), {"K_J": [1.0, 2.0, 3.0], "K_total_J": 6.0, "delta_zeta2_m_s": 0.25,
                              "K_ned_J": [4.0, 5.0], "zeta": [0.5, 0.75, 0.125]})()
-    status = {"mission_time_s": 1.5, "mission_seq": 4, "mission_state": 3, "controller": 1,
+    status = {"mission_time_s": 1.5, "mission_seq": 4, "mission_state": 3, "law": 1,
               "mode": 3, "armed": 1.0}
     hand = np.array([101.0, 51.0])
     args = dict(psi_unwrapped_rad=8.5, hand_m=hand, f=np.array([200.0, -40.0]), s_f=0.5,

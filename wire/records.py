@@ -85,7 +85,7 @@ TELEMETRY = RecordLayout("QVTLM", (
     "K1_J", "K2_J", "K3_J", "K_J", "delta_zeta2_m_s",
     "zeta1_m_s", "zeta2_m_s", "zeta3_rad_s",
     "current_est_x_m_s", "current_est_y_m_s",
-    "saturated", "mission_seq", "mission_state", "controller", "mode", "armed",
+    "saturated", "mission_seq", "mission_state", "law", "mode", "armed",
     # the seed's reading of its own K split (docs/theory.md): N_i/2 times the squared NED
     # components of the water-relative velocity; K3 is N3 r^2 / 2 in both readings
     "K1_ned_J", "K2_ned_J",
