@@ -20,6 +20,7 @@ Exit status: 0 done, 1 a bad spec or run, 130 interrupted (the finished chunks a
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -46,9 +47,10 @@ class SweepError(RuntimeError):
     """A sweep that cannot go on (an output directory of another spec, a failed chunk)."""
 
 
-def run_chunk(scenarios: Sequence[Scenario]) -> dict[str, np.ndarray]:
-    """One chunk's metrics (a Dask task: module level, so workers can unpickle it)."""
-    res = simulate_batch(list(scenarios))
+def run_chunk(scenarios: Sequence[Scenario], workers: int | None = 1) -> dict[str, np.ndarray]:
+    """One chunk's metrics (a Dask task: module level, so workers can unpickle it), on
+    `workers` threads (None: every core; a Dask worker thread is one core, so 1 there)."""
+    res = simulate_batch(list(scenarios), workers=workers)
     return {**res.metrics, "steps": res.steps}
 
 
@@ -112,12 +114,21 @@ def _manifest(out_dir: Path, spec: SweepSpec, n: int) -> None:
                     encoding="utf-8")
 
 
-def _results_in(scheduler: str | None, todo: list[int], chunks: list[list[Scenario]]
+def chunk_key(spec: SweepSpec, j: int, chunk: Sequence[Scenario]) -> str:
+    """A chunk's Dask key: the spec's hash, the chunk's number and a hash of its scenarios, so
+    that two sweeps on one scheduler never share a result."""
+    digest = hashlib.sha256(repr(list(chunk)).encode("utf-8")).hexdigest()[:16]
+    return f"sweep-{spec.sha256[:16]}-chunk-{j}-{digest}"
+
+
+def _results_in(scheduler: str | None, todo: list[int], chunks: list[list[Scenario]],
+                spec: SweepSpec, workers: int | None = None,
                 ) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
-    """(chunk number, metrics) as each chunk finishes: here, or on a Dask cluster."""
+    """(chunk number, metrics) as each chunk finishes: here (on `workers` threads), or on a
+    Dask cluster (one thread a task)."""
     if scheduler is None:
         for j in todo:
-            yield j, run_chunk(chunks[j])
+            yield j, run_chunk(chunks[j], workers)
         return
     import logging
 
@@ -137,8 +148,8 @@ def _results_in(scheduler: str | None, todo: list[int], chunks: list[list[Scenar
     else:
         client = Client(scheduler, timeout="20s")
     try:
-        futures = {client.submit(run_chunk, chunks[j], pure=False, key=f"sweep-chunk-{j}"): j
-                   for j in todo}
+        futures = {client.submit(run_chunk, chunks[j], 1, pure=False,
+                                 key=chunk_key(spec, j, chunks[j])): j for j in todo}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
     finally:
@@ -149,7 +160,7 @@ def _results_in(scheduler: str | None, todo: list[int], chunks: list[list[Scenar
 
 def run_sweep(spec_path: str | Path, out_dir: Path, *, fmt: str = "parquet",
               scheduler: str | None = None, recording: bool = True,
-              progress: bool | None = None,
+              progress: bool | None = None, workers: int | None = None,
               on_chunk: Callable[[int], None] | None = None) -> dict[str, object]:
     """Run (or finish) the sweep of `spec_path` into `out_dir`; returns sweep.json's content."""
     spec = load_spec(spec_path)
@@ -164,7 +175,7 @@ def run_sweep(spec_path: str | Path, out_dir: Path, *, fmt: str = "parquet",
     t0 = time.perf_counter()
     with tqdm(total=n, initial=done, unit="scenario", file=sys.stderr, disable=progress is False
               if progress is not None else None, desc=spec.name) as bar:
-        for j, metrics in _results_in(scheduler, todo, chunks):
+        for j, metrics in _results_in(scheduler, todo, chunks, spec, workers):
             _write_atomic(_chunk_table(rows[j * cs:(j + 1) * cs], metrics),
                           _chunk_path(out_dir, j))
             bar.update(len(chunks[j]))
@@ -235,6 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=FORMATS, default="parquet", help="the table's format")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT | local:N",
                    help="run the chunks on Dask (default: in this process)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="threads in this process (default: every core; not with --scheduler)")
     p.add_argument("--no-recording", action="store_true", help="skip sweep.rrd")
     p.add_argument("--json", action="store_true", help="print sweep.json instead of a table")
     return p
@@ -262,8 +275,10 @@ def _print_summary(s: dict[str, object]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.workers is not None and args.workers < 1:
+            raise SweepError(f"--workers {args.workers}: give at least 1")
         summary = run_sweep(args.spec, args.out_dir, fmt=args.format, scheduler=args.scheduler,
-                            recording=not args.no_recording)
+                            recording=not args.no_recording, workers=args.workers)
     except KeyboardInterrupt:
         print("\nsweep: interrupted; the finished chunks are kept, rerun to resume",
               file=sys.stderr)

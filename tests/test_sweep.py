@@ -16,7 +16,7 @@ import pytest
 from autopilot.laws import LAWS
 from autopilot.laws.settings import Gains
 from studies.scenarios import Scenario, reference_run, reference_summary
-from studies.sweep import run_sweep
+from studies.sweep import main, run_sweep
 from studies.sweep_spec import SweepSpecError, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -197,3 +197,30 @@ def test_monte_carlo_draws_are_the_seeds(tmp_path):
         draws.append([resolve(spec, i, s)[1]["gain_kv_x"] for i, s in enumerate(settings(spec))])
     assert draws[0] == draws[1] != draws[2]
     assert np.all((np.array(draws) >= 1.0) & (np.array(draws) <= 8.0))
+
+
+def test_chunk_keys_differ_between_sweeps_and_chunks(tmp_path):
+    """Two sweeps that differ only in the current share no Dask key (issue: one sweep read the
+    other's results from a shared scheduler); the same spec and chunk give the same key."""
+    from studies.sweep import chunk_key, expand
+
+    a = load_spec(write(tmp_path, SMALL, "a.toml"))
+    b = load_spec(write(tmp_path, SMALL.replace("current_speed_m_s = 0.1",
+                                                "current_speed_m_s = 0.2"), "b.toml"))
+    sa, sb = expand(a)[0], expand(b)[0]
+    keys_a = {chunk_key(a, j, sa[2 * j:2 * j + 2]) for j in range(4)}
+    keys_b = {chunk_key(b, j, sb[2 * j:2 * j + 2]) for j in range(4)}
+    assert len(keys_a) == len(keys_b) == 4
+    assert not keys_a & keys_b
+    assert chunk_key(a, 0, sa[0:2]) == chunk_key(load_spec(write(tmp_path, SMALL, "c.toml")), 0,
+                                                 expand(a)[0][0:2])
+
+
+def test_workers_change_nothing_but_the_threads(small, tmp_path):
+    table = table_of(small[1])
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        run_sweep(write(tmp_path, SMALL), out, recording=False, progress=False, workers=workers)
+        assert same(pq.read_table(out / "results.parquet"), table)
+    assert main([str(write(tmp_path, SMALL)), "--out-dir", str(tmp_path / "w0"),
+                 "--workers", "0"]) == 1
