@@ -28,7 +28,7 @@ from groundstation.interrupts import RunInterrupted, interruptible, uninterrupte
 from groundstation.missions import mission_from_argument
 from groundstation.processes import Children, sitl_and_autopilot
 from groundstation.recording import Recorder
-from groundstation.recording.recorder import FleetRecording
+from groundstation.recording.fleet_file import FleetRecording
 from groundstation.recording.signal_table import vehicle_tree
 from groundstation.session import (
     FlightWatch,

@@ -107,7 +107,7 @@ def test_close_from_inside_a_flush_finishes_it(tmp_path: Path) -> None:
     out = tmp_path / "reentrant.rrd"
     rec = Recorder(out, recording_name="reentrant", flush_every=1000)
     _log_run(rec, range(300), 0.1)
-    real_send = rec._stream.send_columns
+    real_send = rec._sink.send_columns
     calls = 0
 
     def send_then_close(*args: object, **kwargs: object) -> None:
@@ -117,7 +117,7 @@ def test_close_from_inside_a_flush_finishes_it(tmp_path: Path) -> None:
         if calls == 3:
             rec.close()
 
-    rec._stream.send_columns = send_then_close  # type: ignore[method-assign]
+    rec._sink.send_columns = send_then_close  # type: ignore[method-assign]
     rec.flush()
     assert rec.closed
     _assert_rows(out, 300, 0.1, exact_seconds=False)

@@ -1,15 +1,12 @@
-"""The writer: one SITL run to an ``.rrd`` file, one row per control step, sent in columns.
+"""The writer: one SITL run to its sink, one row per control step, sent in columns.
 
 A :class:`Recorder` buffers rows in numpy arrays, one column per signal of the table
-(`signal_table`), and sends them to its own :class:`rerun.RecordingStream` with
-``send_columns`` every ``flush_every`` rows, waiting until they are in the file: memory stays
-bounded and a run that is killed keeps everything up to its last flush. With ``live_url``
-everything sent also goes to a running Rerun viewer (`live.LiveView`, a stream of its own with
-the file's ids). The file is the record; the live view is a courtesy, so a viewer that goes
-away or falls behind costs a warning, never the file. A :class:`FleetRecording` is one file
-of several vehicles: each vehicle's `Recorder` writes the same tree under its own prefix
-(`vehicle_K/...`) into the fleet's stream. Entity paths, timelines and layout:
-docs/recording.md.
+(`signal_table`), and sends them to its sink with ``send_columns`` every ``flush_every`` rows,
+waiting until they are in the file: memory stays bounded and a run that is killed keeps
+everything up to its last flush. The sink is passed in (`sinks`): a vehicle's own file, with a
+live viewer or not (`sinks.FileSink`, made from a path), or a vehicle's tree of a fleet's file
+(`fleet_file.VehicleSink`); the recorder writes the same rows to each. Entity paths,
+timelines and layout: docs/recording.md.
 """
 
 from __future__ import annotations
@@ -17,7 +14,6 @@ from __future__ import annotations
 import atexit
 import json
 import os
-import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -27,33 +23,27 @@ import numpy as np
 import numpy.typing as npt
 import rerun as rr
 
-from groundstation.recording.blueprint import (
-    GridBox,
-    default_blueprint,
-    fleet_blueprint,
-    grid_box,
-)
-from groundstation.recording.live import LiveView, Streams
+from groundstation.recording.blueprint import GridBox, grid_box
 from groundstation.recording.signal_table import (
     EVENTS_PATH,
     HAND_ACTUAL,
     HAND_DESIRED,
-    MAP_GRID_LABELS_PATH,
-    MAP_GRID_PATH,
-    MAP_PATH,
     RUN_INFO_PATH,
     SIGNALS,
     VEHICLE,
     MapLayer,
     Signal,
 )
+from groundstation.recording.sinks import (
+    APPLICATION_ID,
+    FileSink,
+    RecordingSink,
+    log_map_rotation,
+)
 
-APPLICATION_ID = "uuv_qv_sitl"
 DEFAULT_FLUSH_EVERY = 500
 
 _STATIC_PATH_COLOR = (150, 150, 150)
-_GRID_COLOR = (225, 225, 225)
-_GRID_LABEL_COLOR = (120, 120, 120)
 
 _COLUMN = {s.path: j for j, s in enumerate(SIGNALS)}
 Batch = tuple[str, list[rr.TimeColumn], rr.ComponentColumnList]
@@ -84,41 +74,28 @@ class Recorder:
 
     def __init__(
         self,
-        path: str | os.PathLike[str],
+        target: RecordingSink | str | os.PathLike[str],
         *,
-        recording_name: str,
+        recording_name: str | None = None,
         application_id: str = APPLICATION_ID,
         flush_every: int = DEFAULT_FLUSH_EVERY,
         vehicle_arrow_length_m: float = 5.0,
         live_url: str | None = None,
-        fleet: FleetRecording | None = None,
-        prefix: str = "",
-        label: str | None = None,
     ) -> None:
-        """With `fleet`, this vehicle's tree `prefix` of the fleet's file (the fleet owns the
-        file, its name and its layout); `label` is then written beside its arrow on the map."""
+        """`target`: the sink, or a path, for a vehicle's own file (`FileSink`, named
+        `recording_name`, and streamed to the viewer at `live_url` when given)."""
         if flush_every < 1:
             raise ValueError("flush_every must be >= 1")
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)  # `run --out runs/new/x.rrd`
+        if isinstance(target, (str, os.PathLike)):
+            if recording_name is None:
+                raise ValueError("Recorder(path): give its recording_name")
+            target = FileSink(target, recording_name=recording_name,
+                              application_id=application_id, live_url=live_url)
+        self._sink: RecordingSink = target
+        self.path: Path = target.path
         self.flush_every = int(flush_every)
         self.vehicle_arrow_length_m = float(vehicle_arrow_length_m)
         self._closed = False
-        self._fleet = fleet
-        self.prefix = prefix
-        self._label = label
-        if fleet is None:
-            recording_id = str(uuid.uuid4())  # the file's and the viewer's: one recording
-            file = rr.RecordingStream(application_id, recording_id=recording_id)
-            # Sinks first ("call before you log any data"), then the blueprint, so all get both.
-            file.set_sinks(rr.FileSink(self.path))
-            live = (None if live_url is None
-                    else LiveView(live_url, application_id, recording_id, self.path))
-            self._stream: Streams | PrefixedStreams = Streams(file, live)
-            self._stream.send_recording_name(recording_name)
-            self._stream.send_blueprint(default_blueprint(), make_active=True, make_default=True)
-        else:
-            self._stream = PrefixedStreams(fleet.streams, prefix)
         self._log_static_styles()
 
         cap = self.flush_every
@@ -143,19 +120,15 @@ class Recorder:
     def _log_static_styles(self) -> None:
         """What holds for every row of the map, logged once (static): its rotation and each
         layer's style. (A series' style is logged with its first rows: see _style.)"""
-        # x = north, y = east in the data; rotate -90 deg about z so north is up, east right.
-        self._stream.log(
-            MAP_PATH,
-            rr.Transform3D(rotation=rr.RotationAxisAngle(axis=(0.0, 0.0, 1.0), degrees=-90.0)),
-            static=True,
-        )
+        log_map_rotation(self._sink)
         # Negative radii are UI points.
         for layer in (HAND_DESIRED, HAND_ACTUAL):
-            self._stream.log(layer.path, rr.LineStrips2D.from_fields(
+            self._sink.log(layer.path, rr.LineStrips2D.from_fields(
                 colors=[layer.color], radii=[-layer.radius_ui], draw_order=layer.draw_order,
             ), static=True)
-        labelled = {} if self._label is None else {"labels": [self._label], "show_labels": True}
-        self._stream.log(VEHICLE.path, rr.Arrows2D.from_fields(
+        label = self._sink.arrow_label
+        labelled = {} if label is None else {"labels": [label], "show_labels": True}
+        self._sink.log(VEHICLE.path, rr.Arrows2D.from_fields(
             colors=[VEHICLE.color], radii=[-VEHICLE.radius_ui], draw_order=VEHICLE.draw_order,
             **labelled,
         ), static=True)
@@ -207,7 +180,7 @@ class Recorder:
         """Log a text event (``TextLog`` at ``events``) at ``sim_time_s``; sent immediately."""
         if self._closed:
             raise RuntimeError("Recorder is closed")
-        self._stream.send_columns(
+        self._sink.send_columns(
             EVENTS_PATH,
             indexes=[_duration_column(np.array([_ns(sim_time_s)], dtype=np.int64))],
             columns=rr.TextLog.columns(text=[text], level=[level]),
@@ -217,7 +190,7 @@ class Recorder:
         """What the run was (vehicle, controller, model constants ...), as static JSON at
         `run/info`; a later call replaces it (e.g. with the wall time at the end)."""
         text = json.dumps(dict(info), sort_keys=True)
-        self._stream.log(RUN_INFO_PATH, rr.TextDocument(text, media_type="text/markdown"),
+        self._sink.log(RUN_INFO_PATH, rr.TextDocument(text, media_type="text/markdown"),
                          static=True)
 
     def log_static_path(self, entity: str, xy: npt.ArrayLike) -> None:
@@ -229,7 +202,7 @@ class Recorder:
             raise RuntimeError("Recorder is closed")
         pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         self._grow_bounds(pts)
-        self._stream.log(
+        self._sink.log(
             entity,
             rr.LineStrips2D([pts], colors=[_STATIC_PATH_COLOR], radii=[-1.0], draw_order=[10.0]),
             static=True,
@@ -285,7 +258,7 @@ class Recorder:
         if s.path in self._styled:
             return
         self._styled.add(s.path)
-        self._stream.log(s.path, rr.SeriesLines(
+        self._sink.log(s.path, rr.SeriesLines(
             names=s.label, colors=None if s.color is None else [s.color], widths=[s.width],
         ), static=True)
 
@@ -298,9 +271,6 @@ class Recorder:
         self._last_point[layer.path] = pts[-1].copy()
         return rr.LineStrips2D.columns(strips=np.stack([prev, pts], axis=1))  # (n, 2 points, 2)
 
-    def _log_map_grid(self, box: GridBox) -> None:
-        log_map_grid(self._stream, box)
-
     def flush(self) -> None:
         """Send the buffered rows (``send_columns``) and wait until they are written to the file."""
         if self._closed:
@@ -311,20 +281,20 @@ class Recorder:
         while self._pending and not self._closed:
             item = self._pending[0]
             path, idx, cols = item
-            self._stream.send_columns(path, indexes=idx, columns=cols)
+            self._sink.send_columns(path, indexes=idx, columns=cols)
             if self._pending and self._pending[0] is item:
                 self._pending.pop(0)
         if self._closed:  # close() ran inside this flush (signal handler) and finished it
             return
         self._refresh_map_layout()
-        self._stream.flush()
+        self._sink.flush()
 
     def _refresh_map_layout(self) -> None:
         """When the map's content outgrew its grid, re-log the grid and re-send the layout.
 
         The viewer's own fit of a 2-D view can clip a recording that is still loading, so the
-        blueprint carries explicit bounds; re-sent only when the grid box changes (a fleet's
-        vehicle tells its fleet, which sends the fleet's layout).
+        blueprint carries explicit bounds; the sink re-draws both, only when the grid box
+        changes.
         """
         if not np.isfinite(self._bounds).all():
             return
@@ -332,16 +302,12 @@ class Recorder:
         box = grid_box((n0, n1, e0, e1))
         if box == self._sent_grid_box:
             return
-        self._log_map_grid(box)
-        if self._fleet is None:
-            self._stream.send_blueprint(default_blueprint(box[:4]))
-        else:
-            self._fleet.grid_changed(self.prefix, box)
+        self._sink.map_outgrown(box)
         self._sent_grid_box = box
 
     def close(self) -> None:
-        """Flush, finalise and close the file (and the live connection).  Idempotent. A fleet's
-        vehicle only flushes its rows: the fleet closes the file."""
+        """Flush, then close the sink (a file's footer, a live connection; a fleet's vehicle's
+        sink only flushes: the fleet closes the file).  Idempotent."""
         if self._closed:
             return
         try:
@@ -349,8 +315,7 @@ class Recorder:
         finally:
             self._closed = True
             atexit.unregister(self.close)
-            self._stream.flush()
-            self._stream.disconnect()
+            self._sink.close()
 
     @property
     def closed(self) -> bool:
@@ -360,142 +325,6 @@ class Recorder:
     def buffered_rows(self) -> int:
         """Rows logged but not yet sent."""
         return self._n
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-def log_map_grid(stream: Streams | PrefixedStreams, box: GridBox) -> None:
-    """Log a light static metre grid with labels (``map/grid``) over ``box``."""
-    n0, n1, e0, e1, spacing = box
-    ns = np.arange(round((n1 - n0) / spacing) + 1) * spacing + n0
-    es = np.arange(round((e1 - e0) / spacing) + 1) * spacing + e0
-    strips = [np.array([[n, e0], [n, e1]]) for n in ns]
-    strips += [np.array([[n0, e], [n1, e]]) for e in es]
-    stream.log(
-        MAP_GRID_PATH,
-        rr.LineStrips2D(strips, colors=[_GRID_COLOR], radii=[-0.5], draw_order=[0.0]),
-        static=True,
-    )
-    # North labels on the west edge, east labels on the south edge (not in the shared corner).
-    label_pts = [(n, e0) for n in ns] + [(n0, e) for e in es[1:]]
-    labels = [f"N {n:g} m" for n in ns] + [f"E {e:g} m" for e in es[1:]]
-    stream.log(
-        MAP_GRID_LABELS_PATH,
-        rr.Points2D(label_pts, labels=labels, colors=[_GRID_LABEL_COLOR], radii=[-1.0],
-                    show_labels=True, draw_order=1.0),
-        static=True,
-    )
-
-
-class PrefixedStreams:
-    """A fleet's vehicle's view of the fleet's streams: every entity path under its tree
-    `prefix`. The fleet sends the recording's name and layout and closes the file."""
-
-    def __init__(self, streams: Streams, prefix: str) -> None:
-        self.streams = streams
-        self.prefix = prefix
-
-    def log(self, path: str, entity: object, *, static: bool = False) -> None:
-        self.streams.log(f"{self.prefix}/{path}", entity, static=static)
-
-    def send_columns(self, path: str, *, indexes: list[rr.TimeColumn],
-                     columns: rr.ComponentColumnList) -> None:
-        self.streams.send_columns(f"{self.prefix}/{path}", indexes=indexes, columns=columns)
-
-    def flush(self) -> None:
-        self.streams.flush()
-
-    def disconnect(self) -> None:
-        """The fleet's file stays open for the other vehicles."""
-
-
-class FleetRecording:
-    """One ``.rrd`` file of several vehicles: vehicle K's tree is ``vehicle_K/...`` (its system
-    id), each written by a `Recorder` of its own (`vehicle`) exactly as a single vehicle's file,
-    and the layout (`fleet_blueprint`) has every vehicle on one map and a tab per vehicle.
-    `vehicles` are (tree, title) pairs. Close it (or use it as a context manager) once every
-    vehicle's recorder is closed; it closes them too."""
-
-    def __init__(
-        self,
-        path: str | os.PathLike[str],
-        vehicles: Sequence[tuple[str, str]],
-        *,
-        recording_name: str,
-        application_id: str = APPLICATION_ID,
-        flush_every: int = DEFAULT_FLUSH_EVERY,
-        live_url: str | None = None,
-    ) -> None:
-        prefixes = [prefix for prefix, _ in vehicles]
-        if len(set(prefixes)) != len(prefixes) or not all(prefixes):
-            raise ValueError(f"a fleet's vehicles need distinct tree names, got {prefixes}")
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.vehicles = list(vehicles)
-        self._closed = False
-        recording_id = str(uuid.uuid4())
-        file = rr.RecordingStream(application_id, recording_id=recording_id)
-        file.set_sinks(rr.FileSink(self.path))
-        live = (None if live_url is None
-                else LiveView(live_url, application_id, recording_id, self.path))
-        self.streams = Streams(file, live)
-        self.streams.send_recording_name(recording_name)
-        self.streams.send_blueprint(fleet_blueprint(self.vehicles), make_active=True,
-                                    make_default=True)
-        # the fleet's own grid, drawn on the map of all vehicles, turned as the vehicles' maps
-        self.streams.log(MAP_PATH, rr.Transform3D(
-            rotation=rr.RotationAxisAngle(axis=(0.0, 0.0, 1.0), degrees=-90.0)), static=True)
-        self._boxes: dict[str, GridBox] = {}
-        self._fleet_box: GridBox | None = None
-        self.recorders = {
-            prefix: Recorder(self.path, recording_name=recording_name, flush_every=flush_every,
-                             fleet=self, prefix=prefix, label=title)
-            for prefix, title in self.vehicles}
-        atexit.register(self.close)
-
-    def vehicle(self, prefix: str) -> Recorder:
-        return self.recorders[prefix]
-
-    def grid_changed(self, prefix: str, box: GridBox) -> None:
-        """A vehicle's grid grew: the fleet's grid covers them all; the layout is sent again
-        with every vehicle's bounds."""
-        self._boxes[prefix] = box
-        n0 = min(b[0] for b in self._boxes.values())
-        n1 = max(b[1] for b in self._boxes.values())
-        e0 = min(b[2] for b in self._boxes.values())
-        e1 = max(b[3] for b in self._boxes.values())
-        fleet_box = grid_box((n0, n1, e0, e1))
-        if fleet_box != self._fleet_box:
-            log_map_grid(self.streams, fleet_box)
-            self._fleet_box = fleet_box
-        self.streams.send_blueprint(fleet_blueprint(
-            self.vehicles, {p: b[:4] for p, b in self._boxes.items()}, fleet_box[:4]))
-
-    def close(self) -> None:
-        """Close every vehicle's recorder, then the file (its footer).  Idempotent."""
-        if self._closed:
-            return
-        try:
-            for recorder in self.recorders.values():
-                recorder.close()
-        finally:
-            self._closed = True
-            atexit.unregister(self.close)
-            self.streams.flush()
-            self.streams.disconnect()
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
 
     def __enter__(self) -> Self:
         return self
