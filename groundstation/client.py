@@ -12,7 +12,7 @@ import select
 import socket
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from groundstation.mission_client import MissionDownloader, MissionUploader
 from groundstation.statustext import TextJoiner
@@ -292,3 +292,12 @@ class VehicleConnection:
         if transfer.error is not None:
             said = "; ".join(self.statustexts[said_before:])
             raise GroundStationError(f"{transfer.error}" + (f" (vehicle: {said})" if said else ""))
+
+
+def poll_connections(conns: Sequence[VehicleConnection], timeout_s: float) -> None:
+    """Wait up to `timeout_s` for any of the connections, then let each take what it has."""
+    socks = [link.sock for conn in conns for link in (conn.link, *conn.extra.values())]
+    if socks:
+        select.select(socks, [], [], timeout_s)
+    for conn in conns:
+        conn.poll(0.0)

@@ -230,7 +230,7 @@ def test_a_signal_inside_the_telemetry_listener_leaves_no_hole(tmp_path: Path,
     """The signal lands while a telemetry sample is being decoded (simulated by raising there,
     as the handler would): that sample is lost, and no later one may be recorded, though the
     disarm on the way out still reads the link."""
-    from groundstation import session
+    from groundstation import mission_run
 
     seen = {"samples": 0}
 
@@ -246,7 +246,7 @@ def test_a_signal_inside_the_telemetry_listener_leaves_no_hole(tmp_path: Path,
                 raise RunInterrupted("SIGTERM")
             return TELEMETRY.decode(msg)
 
-    monkeypatch.setattr(session, "TELEMETRY", DecodeThenInterrupt())
+    monkeypatch.setattr(mission_run, "TELEMETRY", DecodeThenInterrupt())
     out = tmp_path / "hole.rrd"
     labels = {"vehicle": "ropos", "trajectory": "linear", "controller": "qv"}
     conn = VehicleConnection(("127.0.0.1", 0))

@@ -19,9 +19,10 @@ import numpy as np
 import pytest
 
 from groundstation.client import VehicleConnection
+from groundstation.mission_run import MissionRun
 from groundstation.missions import trajectory_items
 from groundstation.recording import Recorder, read_recording
-from groundstation.session import MissionRun, run_mission
+from groundstation.session import run_mission
 from tests.process_helpers import spawned, start_autopilot, start_sitl
 from tests.relay import LossyRelay, lost_steps
 from wire.codec import Codec, mavlink
@@ -212,17 +213,17 @@ def test_lost_repeated_and_reordered_samples(tmp_path: Path, order: list[int],
                                              lost: set[int]) -> None:
     end = 20
     run = MissionRun(with_truth=False)
-    run.earliest_start = 1
-    run.mission_steps = end - START  # what the plan says
+    run.bounds.earliest_start = 1
+    run.bounds.mission_steps = end - START  # what the plan says
     with Recorder(tmp_path / "r.rrd", recording_name="r") as rec:
         for k in order:
             run.on_vehicle(sample_message(k, end))
             run.commit(rec, DT_S)
         assert run.done  # every gap given up, REORDER_WINDOW_STEPS later
         run.commit(rec, DT_S, final=True)
-    assert (run.start_step, run.end_step) == (START, end)
-    assert list(run.steps) == sorted(set(range(START, end)) - lost)
+    assert (run.bounds.start_step, run.bounds.end_step) == (START, end)
+    assert list(run.recorded.steps) == sorted(set(range(START, end)) - lost)
     assert run.telemetry_lost == len(lost)
     steps = read_recording(tmp_path / "r.rrd").scalars["qv/K"].step
-    np.testing.assert_array_equal(steps, run.steps)
+    np.testing.assert_array_equal(steps, run.recorded.steps)
 

@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from groundstation.client import GroundStationError, VehicleConnection
+from groundstation.mission_run import MissionRun
 from groundstation.missions import trajectory_items
 from groundstation.processes import sitl_and_autopilot
 from groundstation.recording import Recorder, read_recording
-from groundstation.session import MissionRun, run_mission
+from groundstation.session import run_mission
 from tests.test_signal_table import documented_signals
 from wire.codec import Codec, mavlink
 from wire.modes import MODE_AUTO
@@ -46,7 +47,7 @@ def _through_the_wire(msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message:
 
 def test_the_missions_steps_become_rows_with_their_documented_fields(tmp_path: Path) -> None:
     run = MissionRun(with_truth=True)
-    run.earliest_start = 2  # the newest step seen before the arm command
+    run.bounds.earliest_start = 2  # the newest step seen before the arm command
     out = tmp_path / "rows.rrd"
     with Recorder(out, recording_name="rows") as rec:
         for step in range(0, END + 3):
@@ -55,14 +56,15 @@ def test_the_missions_steps_become_rows_with_their_documented_fields(tmp_path: P
             if step != NO_TRUTH:
                 run.on_truth(_through_the_wire(TRUTH.message(t_usec, _truth(step))))
             run.commit(rec, DT_S)
-        assert list(run.steps) == list(range(START, NO_TRUTH))  # waiting for the missing truth
+        # waiting for the missing truth
+        assert list(run.recorded.steps) == list(range(START, NO_TRUTH))
         assert not run.done
         run.commit(rec, DT_S, final=True)  # the end of the run: no more waiting
-    assert (run.start_step, run.end_step) == (START, END)
+    assert (run.bounds.start_step, run.bounds.end_step) == (START, END)
     assert run.done
     assert run.telemetry_lost == 0
-    assert list(run.steps) == list(range(START, END))
-    np.testing.assert_allclose(run.t_s, (np.arange(START, END) - START) * DT_S)
+    assert list(run.recorded.steps) == list(range(START, END))
+    np.testing.assert_allclose(run.recorded.t_s, (np.arange(START, END) - START) * DT_S)
 
     data = read_recording(out)
     for path, record, field, _, _ in documented_signals():
@@ -78,10 +80,10 @@ def test_the_missions_steps_become_rows_with_their_documented_fields(tmp_path: P
 def test_telemetry_before_the_earliest_start_is_not_taken_as_the_start() -> None:
     """Samples of an earlier mission may still be in flight when ours is armed."""
     run = MissionRun(with_truth=False)
-    run.earliest_start = START + 2
+    run.bounds.earliest_start = START + 2
     for step in range(0, END):
         run.on_vehicle(_through_the_wire(TELEMETRY.message(step * 30_000, _telemetry(step))))
-    assert run.start_step is None and not run.pending  # step 5's start came too early
+    assert run.bounds.start_step is None and not run.buffer.pending  # step 5's start came too early
 
 
 def test_a_stalled_run_disarms_the_vehicle_and_keeps_its_recording(tmp_path: Path) -> None:

@@ -1,0 +1,302 @@
+"""One mission's recording as the vehicle's messages arrive: which samples are the mission's,
+and each, in step order, a row of the recording.
+
+`MissionRun` only routes a message to the part whose job it is:
+
+- `VehicleFacts`: what the vehicle says of itself (model constants, NED origin, RX counters).
+- `CriticalWatch`: whether it says it cannot fly on (HEARTBEAT CRITICAL), and why (STATUSTEXT).
+- `MissionBounds`: which steps are the mission's (from its arming to its completion).
+- `ReorderBuffer`: the samples not yet recorded, put in step order; a gap is given up once the
+  newest sample is REORDER_WINDOW_STEPS on, never filled in.
+- `SummaryInputs`: what the summary needs of every recorded step.
+
+A sample that never arrives is a gap: the recording's run/info says how many
+(`telemetry_lost`); duplicates are recorded once.
+"""
+
+from __future__ import annotations
+
+import time
+from array import array
+from collections.abc import Iterator, Mapping
+
+import numpy as np
+
+from analysis.summary import INPUTS, summarize
+from groundstation.interrupts import uninterrupted
+from groundstation.recording import Recorder
+from groundstation.recording.signal_table import HAND_ACTUAL, HAND_DESIRED, VEHICLE, scalar_values
+from groundstation.statustext import TextJoiner
+from wire.codec import MavlinkMessage, decode_char_field, mavlink
+from wire.geo import DEGE7, GeoOrigin
+from wire.messages import DT_NAME
+from wire.modes import MODE_AUTO
+from wire.planner import ARRIVAL_TOLERANCE_S, MissionPlan
+from wire.records import MODEL_CONSTANT_NAMES, RX_BAD, RX_DROP, RX_SIGN, TELEMETRY, TRUTH
+
+MODEL_CONSTANTS = (*MODEL_CONSTANT_NAMES, DT_NAME)
+# a sample missing while later ones arrive is given up once the newest is this many steps on
+REORDER_WINDOW_STEPS = 20
+VEHICLE_RX_NAMES = (RX_BAD, RX_DROP, RX_SIGN)
+CRITICAL_TEXT_WAIT_S = 0.5  # after a CRITICAL HEARTBEAT, for the STATUSTEXT that says why
+_RUNNING = (mavlink.MISSION_STATE_ACTIVE, mavlink.MISSION_STATE_COMPLETE)
+
+
+def planned_steps(plan: MissionPlan | None, dt_us: int) -> int:
+    """Control steps from the mission's start to the step that completes it, as the autopilot's
+    mission engine counts them (complete when the last arrival is within ARRIVAL_TOLERANCE_S)."""
+    if plan is None:
+        return 0
+    last_s = float(plan.times_s[-1])
+    n = max(0, int((last_s - ARRIVAL_TOLERANCE_S) / (dt_us * 1e-6)) - 1)
+    while not last_s <= n * dt_us * 1e-6 + ARRIVAL_TOLERANCE_S:
+        n += 1
+    return n
+
+
+class VehicleFacts:
+    """What the vehicle tells of itself: its model constants and control step (NAMED_VALUE_*),
+    its NED origin (GPS_GLOBAL_ORIGIN), its latest RX_* receive counters."""
+
+    def __init__(self) -> None:
+        self.constants: dict[str, float] = {}
+        self.origin: GeoOrigin | None = None
+        self.vehicle_rx: dict[str, int] = {}
+
+    @property
+    def known(self) -> bool:
+        return len(self.constants) == len(MODEL_CONSTANTS) and self.origin is not None
+
+    def take(self, msg: MavlinkMessage) -> None:
+        msg_type = msg.get_type()
+        if msg_type in ("NAMED_VALUE_FLOAT", "NAMED_VALUE_INT"):
+            name = decode_char_field(msg.name)
+            if name in VEHICLE_RX_NAMES:
+                self.vehicle_rx[name] = int(msg.value)
+            if name in MODEL_CONSTANTS:
+                self.constants[name] = float(msg.value)
+        elif msg_type == "GPS_GLOBAL_ORIGIN":
+            self.origin = GeoOrigin(msg.latitude / DEGE7, msg.longitude / DEGE7,
+                                    msg.altitude / 1e3)
+
+
+class CriticalWatch:
+    """Whether the vehicle says it cannot fly on (its SITL lost): its CRITICAL text, or its
+    HEARTBEAT's MAV_STATE_CRITICAL when no text follows within CRITICAL_TEXT_WAIT_S. Watched
+    only from our arm command on (`watching`): an earlier mission's trouble is not ours."""
+
+    def __init__(self) -> None:
+        self.watching = False
+        self.text: str | None = None
+        self.since_s: float | None = None  # when the HEARTBEAT first said CRITICAL
+
+    def on_text(self, severity: int, text: str) -> None:
+        if self.watching and severity <= mavlink.MAV_SEVERITY_CRITICAL:
+            self.text = text
+
+    def on_heartbeat(self, msg: MavlinkMessage) -> None:
+        if self.watching and msg.system_status == mavlink.MAV_STATE_CRITICAL:
+            self.since_s = self.since_s or time.monotonic()
+
+    def reason(self) -> str | None:
+        """Why the vehicle cannot fly on, once that is known; None while it can."""
+        if self.text is None and self.since_s is not None and (
+                time.monotonic() - self.since_s > CRITICAL_TEXT_WAIT_S):
+            self.text = "its HEARTBEAT says MAV_STATE_CRITICAL"
+        return self.text
+
+
+class MissionBounds:
+    """Which steps are the mission's: from the arming step in AUTO to the step at which the
+    autopilot reports the mission complete."""
+
+    def __init__(self) -> None:
+        # a start is only taken at or after the last step seen before our own arm command:
+        # samples of an earlier mission may still be in flight
+        self.earliest_start: int | None = None
+        self.start_step: int | None = None
+        self.end_step: int | None = None
+        # steps from start to end by the mission's plan: the end when its first COMPLETE sample
+        # was lost (a later one is what arrives)
+        self.mission_steps: int | None = None
+        self.last_active = -1  # the newest step seen with the mission running
+
+    def start_of(self, sample: Mapping[str, float], step: int, dt_us: float) -> int | None:
+        """The mission's first step, if `sample` shows our mission running; its own step may be
+        later (the first sample lost): the mission time in every sample says where it began."""
+        if self.earliest_start is None or step < self.earliest_start:
+            return None
+        if not (sample["armed"] and sample["mode"] == MODE_AUTO
+                and sample["mission_state"] in _RUNNING):
+            return None
+        start = step - (round(sample["mission_time_s"] * 1e6 / dt_us) if dt_us else 0)
+        return None if start < self.earliest_start else start
+
+    def complete_at(self, step: int) -> None:
+        """A sample of the complete mission: the end is at it or, when that sample is not the
+        first complete one (lost), where the plan puts the end, after every running one."""
+        assert self.start_step is not None
+        end = step if self.end_step is None else min(self.end_step, step)
+        if self.mission_steps is not None:
+            end = min(end, max(self.start_step + self.mission_steps, self.last_active + 1))
+        self.end_step = end
+
+    def expected_steps(self, last_recorded: int | None) -> int:
+        """The mission's steps: to its end, or (a run ended early) to the newest recorded."""
+        if self.start_step is None:
+            return 0
+        end = self.end_step if self.end_step is not None else (
+            last_recorded + 1 if last_recorded is not None else self.start_step)
+        return end - self.start_step
+
+
+class ReorderBuffer:
+    """The mission's samples not yet recorded (and their truth, when recorded), released in
+    step order: a missing step is waited for until REORDER_WINDOW_STEPS later ones arrived (or
+    the run ends), then left out."""
+
+    def __init__(self, with_truth: bool) -> None:
+        self.with_truth = with_truth
+        self.next_step = 0  # the next step to record; older ones are recorded or given up
+        self.newest_step = -1
+        self.pending: dict[int, dict[str, float]] = {}
+        self.truth: dict[int, dict[str, float]] = {}
+
+    def gave_up(self, step: int) -> bool:
+        return self.newest_step - step >= REORDER_WINDOW_STEPS
+
+    def drop_from(self, end_step: int) -> None:
+        """Samples at or after the mission's end are not the mission's."""
+        for late in [k for k in self.pending if k >= end_step]:
+            del self.pending[late]
+
+    def release(self, final: bool) -> Iterator[tuple[int, dict[str, float],
+                                                     dict[str, float] | None]]:
+        """(step, sample, truth) of each sample ready to record, in step order; `final`: the
+        run ends, wait for nothing. A step leaves the buffer as it is handed out."""
+        for step in sorted(self.pending):
+            if step != self.next_step and not (final or self.gave_up(self.next_step)):
+                return
+            if self.with_truth and step not in self.truth and not final:
+                return
+            self.next_step = step + 1
+            yield step, self.pending.pop(step), self.truth.pop(step, None)
+
+
+class SummaryInputs:
+    """What the summary needs of every recorded step, 8 bytes a value (a list of floats would
+    hold 32): a long mission's memory grows with it no faster than it must."""
+
+    def __init__(self) -> None:
+        self.t_s = array("d")  # mission time of each recorded step
+        self.steps = array("q")
+        self.inputs: dict[str, array] = {path: array("d") for path in INPUTS}
+
+    def add(self, step: int, t_s: float, scalars: Mapping[str, float]) -> None:
+        self.t_s.append(t_s)
+        self.steps.append(step)
+        for path, values in self.inputs.items():
+            values.append(scalars[path])
+
+    def summary(self, info: Mapping[str, object]) -> dict[str, object]:
+        return summarize(info, np.array(self.t_s),
+                         {path: np.array(v) for path, v in self.inputs.items()})
+
+
+class MissionRun:
+    """One mission's recording as the vehicle's messages arrive (the module's docstring): each
+    message to the part whose job it is, and the samples, in order, into the recording."""
+
+    def __init__(self, with_truth: bool) -> None:
+        self.facts = VehicleFacts()
+        self.critical = CriticalWatch()
+        self.bounds = MissionBounds()
+        self.buffer = ReorderBuffer(with_truth)
+        self.recorded = SummaryInputs()
+        self.t_now_s = 0.0  # the newest telemetry's simulation time, for the vehicle's texts
+        self.events: list[tuple[float, str, str]] = []
+        self._texts = TextJoiner()  # STATUSTEXT chunks into whole texts
+
+    @property
+    def newest_step(self) -> int:
+        return self.buffer.newest_step
+
+    def on_vehicle(self, msg: MavlinkMessage) -> None:
+        msg_type = msg.get_type()
+        if msg_type == "STATUSTEXT":
+            for severity, text in self._texts.add(msg):
+                level = "WARN" if severity <= mavlink.MAV_SEVERITY_WARNING else "INFO"
+                self.events.append((self.t_now_s, text, level))
+                self.critical.on_text(severity, text)
+        elif msg_type == "HEARTBEAT":
+            self.critical.on_heartbeat(msg)
+        elif TELEMETRY.matches(msg):
+            self._on_telemetry(msg, TELEMETRY.decode(msg))
+        else:
+            self.facts.take(msg)
+
+    def _on_telemetry(self, msg: MavlinkMessage, sample: dict[str, float]) -> None:
+        step = round(sample["step"])
+        bounds, buffer = self.bounds, self.buffer
+        self.t_now_s = msg.time_usec * 1e-6
+        buffer.newest_step = max(buffer.newest_step, step)
+        if bounds.start_step is None:
+            # dt from DT_US, else from the sample's own time
+            dt_us = self.facts.constants.get(DT_NAME) or (msg.time_usec / step if step else 0.0)
+            start = bounds.start_of(sample, step, dt_us)
+            if start is None:
+                return
+            bounds.start_step = buffer.next_step = start
+        if step < buffer.next_step:
+            return  # recorded already (a duplicate), or given up (too late)
+        if sample["mission_state"] == mavlink.MISSION_STATE_COMPLETE:
+            bounds.complete_at(step)
+        else:
+            bounds.last_active = max(bounds.last_active, step)
+            buffer.pending[step] = sample
+        if bounds.end_step is not None:
+            buffer.drop_from(bounds.end_step)
+
+    def on_truth(self, msg: MavlinkMessage) -> None:
+        if TRUTH.matches(msg):
+            values = TRUTH.decode(msg)
+            self.buffer.truth[round(values["step"])] = values
+
+    @property
+    def done(self) -> bool:
+        """The end is known and every step before it recorded or given up."""
+        end, buffer = self.bounds.end_step, self.buffer
+        if end is None or buffer.pending:
+            return False
+        return buffer.next_step >= end or buffer.gave_up(buffer.next_step)
+
+    @property
+    def expected_steps(self) -> int:
+        steps = self.recorded.steps
+        return self.bounds.expected_steps(steps[-1] if steps else None)
+
+    @property
+    def telemetry_lost(self) -> int:
+        """The mission's steps whose sample never arrived (none is invented in their place)."""
+        return self.expected_steps - len(self.recorded.steps)
+
+    def commit(self, recorder: Recorder, dt_s: float, final: bool = False) -> None:
+        """Log the events, and the samples the buffer releases (with their truth, when truth is
+        recorded) in step order. Samples are only pending once the start step is known."""
+        with uninterrupted():  # a sample leaves the queue only into the recording
+            while self.events:
+                t, text, level = self.events.pop(0)
+                recorder.log_event(t, text, level)
+            for step, sample, truth in self.buffer.release(final):
+                assert self.bounds.start_step is not None
+                scalars = scalar_values(sample, truth)
+                recorder.log_step(
+                    step, sample["time_usec"] * 1e-6, scalars,
+                    hand_actual_xy=HAND_ACTUAL.value(sample),
+                    hand_desired_xy=HAND_DESIRED.value(sample),
+                    pose_xy_psi=VEHICLE.value(sample),
+                )
+                self.recorded.add(step, (step - self.bounds.start_step) * dt_s, scalars)
+
+    def summary(self, info: Mapping[str, object]) -> dict[str, object]:
+        return self.recorded.summary(info)
