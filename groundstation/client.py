@@ -1,7 +1,9 @@
-"""The ground station's MAVLink connection to one vehicle over UDP, with blocking helpers.
+"""The ground station's MAVLink connection to one vehicle, with blocking helpers.
 
 It listens on the API port (PX4's 14540 by default), learns the vehicle from its HEARTBEAT, and
-answers to the address the vehicle sends from. Every wait has a wall-clock deadline and fails with
+answers to the address the vehicle sends from. The link is UDP unless one is passed in, as
+httpx takes a transport (`Link`; `groundstation.memory_link.InMemoryLink` has no socket to the
+network, for tests). Every wait has a wall-clock deadline and fails with
 a `GroundStationError` naming what did not arrive; incoming messages are dispatched to the
 listeners registered with `on_message` as they come, so telemetry is never dropped by a wait.
 """
@@ -12,13 +14,14 @@ import select
 import socket
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Protocol
 
 from groundstation.mission_client import MissionDownloader, MissionUploader
 from groundstation.statustext import TextJoiner
 from wire.codec import Codec, MavlinkMessage, decode_char_field, enum_name, mavlink
 from wire.errors import WireError
-from wire.links import LinkSpec, UdpLink, rx_counters
+from wire.links import LinkSpec, RxCounters, UdpLink
 from wire.mission_items import MissionItem
 from wire.records import FLOAT_ARRAY_MSG_ID
 from wire.signing import Signing, Verdict, refusal_message
@@ -32,6 +35,26 @@ class GroundStationError(WireError, RuntimeError):
 
 
 Listener = Callable[[MavlinkMessage], None]
+
+
+class Link(Protocol):
+    """What the connection needs of a link (`wire.links.UdpLink` is one): frames out, the
+    messages of the datagrams waiting, a socket that select() sees readable when some wait,
+    whom it answers (None: nobody yet) and what it threw away."""
+
+    sock: socket.socket
+
+    @property
+    def peer(self) -> object | None: ...
+
+    @property
+    def counters(self) -> RxCounters: ...
+
+    def send(self, msg: MavlinkMessage) -> None: ...
+
+    def receive(self) -> list[MavlinkMessage]: ...
+
+    def close(self) -> None: ...
 
 
 READY_STATES = frozenset({mavlink.MAV_STATE_STANDBY, mavlink.MAV_STATE_ACTIVE})
@@ -48,17 +71,23 @@ class VehicleConnection:
 
     def __init__(self, listen: tuple[str, int] = ("127.0.0.1", 14540),
                  extra_sockets: dict[str, tuple[str, int]] | None = None, *,
-                 signing: Signing | None = None, system_id: int | None = None) -> None:
-        """`system_id`: only that vehicle is ours (`--instance N`: N + 1); None: the first."""
+                 signing: Signing | None = None, system_id: int | None = None,
+                 link: Link | None = None, extra_links: Mapping[str, Link] | None = None,
+                 ) -> None:
+        """`system_id`: only that vehicle is ours (`--instance N`: N + 1); None: the first.
+        `link`, `extra_links`: used instead of UDP links on `listen` and `extra_sockets`
+        (each with its own codec, signing included)."""
         self.refused: list[tuple[str, int]] = []  # other senders on our ports, in order
         self.system_id = system_id
         self.signing = signing  # MAVLink 2 signing on every socket (link ids 0, 1, ...); None: off
         # udpin links: bound here, answering the vehicle they hold
-        self.link = self._link(listen)
+        self.link: Link = self._link(listen) if link is None else link
         self.target: tuple[int, int] | None = None
         self.listeners: list[Listener] = []
-        self.extra = {name: self._link(addr, i + 1)
-                      for i, (name, addr) in enumerate((extra_sockets or {}).items())}
+        self.extra: dict[str, Link] = (
+            dict(extra_links) if extra_links is not None else
+            {name: self._link(addr, i + 1)
+             for i, (name, addr) in enumerate((extra_sockets or {}).items())})
         self.extra_listeners: dict[str, list[Listener]] = {name: [] for name in self.extra}
         self.last_heartbeat: MavlinkMessage | None = None
         self.statustexts: list[str] = []  # the vehicle's STATUSTEXTs, in arrival order
@@ -116,7 +145,7 @@ class VehicleConnection:
     def rx_counts(self) -> dict[str, int]:
         """What our links threw away: datagrams with bad bytes, from strangers, refused
         frames (signing)."""
-        rx = rx_counters([self.link, *self.extra.values()])
+        rx = sum((link.counters for link in (self.link, *self.extra.values())), RxCounters())
         return {"bad_datagrams": rx.bad_datagrams, "dropped_datagrams": rx.dropped_datagrams,
                 "signing_refused": rx.signing_refused}
 

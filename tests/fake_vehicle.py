@@ -1,0 +1,133 @@
+"""A vehicle for the ground station's flight loop without sockets or processes: it answers
+through `groundstation.memory_link.InMemoryLink`s with real MAVLink frames (the project's
+codec), and flies a mission whose every number the test chose.
+
+It answers what the ground station asks before a flight (the GPS origin and the model
+constants (again with each of the ground station's HEARTBEATs, as the autopilot's come at
+1 Hz), WP_SPEED, the telemetry interval, the mission upload, AUTO, arming) and, once armed,
+sends the per-step records `sample(step)` of its mission, from `start` to `start + steps`
+(the first step reporting the mission complete), and the truth records beside them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Collection, Mapping
+
+from groundstation.client import GCS_COMPONENT_ID, GCS_SYSTEM_ID
+from groundstation.memory_link import InMemoryLink
+from wire.codec import Codec, MavlinkMessage, decode_char_field, mavlink
+from wire.messages import DT_NAME
+from wire.modes import MODE_AUTO
+from wire.records import TELEMETRY, TRUTH
+
+Values = Callable[[int], Mapping[str, float]]
+
+
+class FakeVehicle:
+    def __init__(self, *, system_id: int, constants: Mapping[str, float], dt_us: int,
+                 origin_deg: tuple[float, float], start: int, steps: int, values: Values,
+                 truth: Values | None = None, lost: Collection[int] = (),
+                 texts: Mapping[int, str] = {}) -> None:
+        self.codec = Codec(system_id, 1)
+        self.truth_codec = Codec(system_id, 2)
+        self.link = InMemoryLink(Codec(GCS_SYSTEM_ID, GCS_COMPONENT_ID), self._on_datagram)
+        self.truth_link = InMemoryLink(Codec(GCS_SYSTEM_ID, GCS_COMPONENT_ID))
+        self.constants, self.dt_us, self.origin_deg = constants, dt_us, origin_deg
+        self.start, self.steps, self.values, self.truth = start, steps, values, truth
+        self.lost, self.texts = set(lost), dict(texts)
+        self.armed, self.mode = False, 0
+        self.items: dict[int, MavlinkMessage] = {}
+        self.count = 0
+        self.arm_commands: list[bool] = []
+        self._say(self._heartbeat())
+
+    # -- what it sends ---------------------------------------------------------------------
+
+    def _say(self, msg: MavlinkMessage) -> None:
+        self.link.deliver(self.codec.encode(msg))
+
+    def _heartbeat(self) -> MavlinkMessage:
+        armed = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+        return mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC,
+            armed | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.mode,
+            mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY, 3)
+
+    def sample(self, step: int) -> dict[str, float]:
+        """The record of `step`: the test's values, and where the mission is."""
+        flying = self.start <= step
+        state = (mavlink.MISSION_STATE_COMPLETE if step >= self.start + self.steps
+                 else mavlink.MISSION_STATE_ACTIVE)
+        return {**self.values(step), "step": float(step), "armed": float(flying),
+                "mode": float(MODE_AUTO), "mission_state": float(state),
+                "mission_time_s": max(0, step - self.start) * self.dt_us * 1e-6}
+
+    def _say_constants(self) -> None:
+        for name, value in self.constants.items():
+            self._say(mavlink.MAVLink_named_value_float_message(0, name.encode(), value))
+        self._say(mavlink.MAVLink_named_value_int_message(0, DT_NAME.encode(), self.dt_us))
+
+    def _fly(self, steps: range) -> None:
+        for step in steps:
+            if step not in self.lost:
+                self._say(TELEMETRY.message(step * self.dt_us, self.sample(step)))
+                if self.truth is not None:
+                    self.truth_link.deliver(self.truth_codec.encode(
+                        TRUTH.message(step * self.dt_us, {**self.truth(step), "step": step})))
+            if step in self.texts:  # after the step's record: said at its time
+                self._say(mavlink.MAVLink_statustext_message(
+                    mavlink.MAV_SEVERITY_INFO, self.texts[step].encode()))
+
+    # -- what it answers -------------------------------------------------------------------
+
+    def _on_datagram(self, datagram: bytes) -> None:
+        for msg in self.codec.decode_datagram(datagram):
+            self._answer(msg)
+
+    def _ack(self, command: int) -> None:
+        self._say(mavlink.MAVLink_command_ack_message(command, mavlink.MAV_RESULT_ACCEPTED))
+
+    def _answer(self, msg: MavlinkMessage) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":  # the ground station's, at 1 Hz: ours, as the autopilot's
+            self._say(self._heartbeat())
+            self._say_constants()
+        elif kind == "COMMAND_LONG":
+            self._ack(msg.command)
+            self._on_command(msg)
+        elif kind == "PARAM_REQUEST_READ":
+            name = decode_char_field(msg.param_id)
+            self._say(mavlink.MAVLink_param_value_message(
+                name.encode(), 1.0 if name == "WP_SPEED" else 0.0,
+                mavlink.MAV_PARAM_TYPE_REAL32, 1, 0))
+        elif kind == "MISSION_COUNT":
+            self.count, self.items = msg.count, {}
+            self._request_item(0)
+        elif kind == "MISSION_ITEM_INT":
+            self.items[msg.seq] = msg
+            if len(self.items) < self.count:
+                self._request_item(len(self.items))
+            else:
+                self._say(mavlink.MAVLink_mission_ack_message(
+                    GCS_SYSTEM_ID, GCS_COMPONENT_ID, mavlink.MAV_MISSION_ACCEPTED,
+                    mavlink.MAV_MISSION_TYPE_MISSION))
+
+    def _request_item(self, seq: int) -> None:
+        self._say(mavlink.MAVLink_mission_request_int_message(
+            GCS_SYSTEM_ID, GCS_COMPONENT_ID, seq, mavlink.MAV_MISSION_TYPE_MISSION))
+
+    def _on_command(self, msg: MavlinkMessage) -> None:
+        if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            lat, lon = self.origin_deg
+            self._say(mavlink.MAVLink_gps_global_origin_message(
+                round(lat * 1e7), round(lon * 1e7), 0))
+        elif msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._fly(range(0, self.start))  # disarmed, before the ground station's mission
+        elif msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+            self.mode = round(msg.param2)
+        elif msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.armed = msg.param1 == 1.0
+            self.arm_commands.append(self.armed)
+            self._say(self._heartbeat())
+            if self.armed:  # the mission, and a few steps of the complete one after it
+                self._fly(range(self.start, self.start + self.steps + 3))
