@@ -42,7 +42,6 @@ from analysis.summary import INPUTS, format_table, summarize
 from groundstation.client import GroundStationError, VehicleConnection
 from groundstation.fleet import DEMO_SCENARIOS, fly_local_fleet, parse_fleet_spec, run_fleet
 from groundstation.interrupts import RunInterrupted, interruptible
-from groundstation.local import fly
 from groundstation.missions import MissionFileError, mission_from_argument
 from groundstation.paper import paper_json, paper_table, run_paper
 from groundstation.processes import ProcessError
@@ -55,6 +54,7 @@ from groundstation.recording import (
     signal,
 )
 from groundstation.session import print_progress, run_mission
+from groundstation.spawned_flight import fly
 from wire.cli import host_port, instance_api_port, instance_number, instance_system_id
 from wire.modes import CONTROLLERS
 from wire.signing import Signing
@@ -179,6 +179,77 @@ def demo(out: Path, live_url: str | None = None,
                sitl_args=["--speed", str(speed)] if speed else ())
 
 
+def upload(args: argparse.Namespace, signing: Signing | None) -> None:
+    items = mission_from_argument(args.mission)
+    n = args.instance
+    conn = VehicleConnection(
+        args.listen or ("127.0.0.1", instance_api_port(n or 0)), signing=signing,
+        system_id=None if n is None else instance_system_id(n))
+    host, port = conn.sock.getsockname()
+    print(f"groundstation: listening on {host}:{port}", file=sys.stderr, flush=True)
+    try:
+        conn.wait_vehicle(ready=False)
+        conn.upload(items)
+    finally:
+        conn.close()
+    print(f"uploaded {len(items)} items", file=sys.stderr)
+
+
+def run_one(args: argparse.Namespace, signing: Signing | None) -> dict[str, object]:
+    """`run MISSION`: the vehicle already running, heard on --listen (or its instance's
+    port); its controller asked for (CTRL_TYPE), its label given (--vehicle)."""
+    (mission,), n = args.mission, args.instance
+    if len(args.listen or ()) > 1 or len(args.truth or ()) > 1 or len(args.vehicle or ()) > 1:
+        raise ValueError("one mission: give --listen, --truth, --vehicle once")
+    items = mission_from_argument(mission)
+    extra = {"truth": args.truth[0]} if args.truth else None
+    listen = args.listen[0] if args.listen else ("127.0.0.1", instance_api_port(n or 0))
+    conn = VehicleConnection(listen, extra, signing=signing,
+                             system_id=None if n is None else instance_system_id(n))
+    host, port = conn.sock.getsockname()
+    print(f"groundstation: listening on {host}:{port}", file=sys.stderr, flush=True)
+    try:
+        conn.wait_vehicle()
+        controller = CONTROLLERS[round(conn.read_param("CTRL_TYPE"))]
+        return run_mission(
+            conn, items, args.out,
+            {"vehicle": (args.vehicle or ["unknown"])[0], "trajectory": Path(mission).stem,
+             "controller": controller},
+            with_truth=args.truth is not None, progress=print_progress, live_url=args.connect)
+    finally:
+        conn.close()
+
+
+def run_command(args: argparse.Namespace, signing: Signing | None) -> None:
+    """One command, its output printed."""
+    if args.command == "upload":
+        upload(args, signing)
+    elif args.command == "run" and len(args.mission) > 1:
+        _print(run_fleet(args.mission, args.out, instance=args.instance, listens=args.listen,
+                         labels=args.vehicle, truths=args.truth, signing=signing,
+                         live_url=args.connect), args.json, single=False)
+    elif args.command == "run":
+        _print([run_one(args, signing)], args.json, single=True)
+    elif args.command == "report":
+        summaries = report(args.files)  # a fleet's file: one per vehicle
+        _print(summaries, args.json, single=len(summaries) == 1)
+    elif args.command == "demo" and (args.fleet or args.vehicles != 1):
+        if args.vehicles < 1:
+            raise ValueError(f"--vehicles must be at least 1, got {args.vehicles}")
+        scenarios = args.fleet or [DEMO_SCENARIOS[i % len(DEMO_SCENARIOS)]
+                                   for i in range(args.vehicles)]
+        _print(fly_local_fleet(scenarios, args.out, speed=args.speed, live_url=args.connect,
+                               signing=signing), args.json, single=False)
+    elif args.command == "demo":
+        _print([demo(args.out, args.connect, signing, args.speed)], args.json, single=True)
+    elif args.command == "paper":
+        summaries = run_paper(args.out_dir, partial(fly, live_url=args.connect, signing=signing))
+        if args.json:
+            print(json.dumps(paper_json(summaries), indent=2))
+        else:
+            print(paper_table(summaries))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["sweep"] and argv[1:2] not in (["-h"], ["--help"]):
@@ -191,71 +262,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if getattr(args, "connect", None) is not None:
             check_live_viewer(args.connect)  # before anything starts
         with interruptible():  # from here on a signal stops the command cleanly
-            if args.command == "upload":
-                items = mission_from_argument(args.mission)
-                n = args.instance
-                conn = VehicleConnection(
-                    args.listen or ("127.0.0.1", instance_api_port(n or 0)), signing=signing,
-                    system_id=None if n is None else instance_system_id(n))
-                host, port = conn.sock.getsockname()
-                print(f"groundstation: listening on {host}:{port}", file=sys.stderr, flush=True)
-                try:
-                    conn.wait_vehicle(ready=False)
-                    conn.upload(items)
-                finally:
-                    conn.close()
-                print(f"uploaded {len(items)} items", file=sys.stderr)
-            elif args.command == "run" and len(args.mission) > 1:
-                _print(run_fleet(args.mission, args.out, instance=args.instance,
-                                 listens=args.listen, labels=args.vehicle, truths=args.truth,
-                                 signing=signing, live_url=args.connect),
-                       args.json, single=False)
-            elif args.command == "run":
-                (mission,), n = args.mission, args.instance
-                if len(args.listen or ()) > 1 or len(args.truth or ()) > 1 or len(
-                        args.vehicle or ()) > 1:
-                    raise ValueError("one mission: give --listen, --truth, --vehicle once")
-                items = mission_from_argument(mission)
-                extra = {"truth": args.truth[0]} if args.truth else None
-                listen = args.listen[0] if args.listen else (
-                    "127.0.0.1", instance_api_port(n or 0))
-                conn = VehicleConnection(listen, extra, signing=signing,
-                                         system_id=None if n is None else instance_system_id(n))
-                host, port = conn.sock.getsockname()
-                print(f"groundstation: listening on {host}:{port}", file=sys.stderr, flush=True)
-                try:
-                    conn.wait_vehicle()
-                    controller = CONTROLLERS[round(conn.read_param("CTRL_TYPE"))]
-                    summary = run_mission(
-                        conn, items, args.out,
-                        {"vehicle": (args.vehicle or ["unknown"])[0],
-                         "trajectory": Path(mission).stem, "controller": controller},
-                        with_truth=args.truth is not None, progress=print_progress,
-                        live_url=args.connect)
-                finally:
-                    conn.close()
-                _print([summary], args.json, single=True)
-            elif args.command == "report":
-                summaries = report(args.files)  # a fleet's file: one per vehicle
-                _print(summaries, args.json, single=len(summaries) == 1)
-            elif args.command == "demo" and (args.fleet or args.vehicles != 1):
-                if args.vehicles < 1:
-                    raise ValueError(f"--vehicles must be at least 1, got {args.vehicles}")
-                scenarios = args.fleet or [DEMO_SCENARIOS[i % len(DEMO_SCENARIOS)]
-                                           for i in range(args.vehicles)]
-                _print(fly_local_fleet(scenarios, args.out, speed=args.speed,
-                                       live_url=args.connect, signing=signing),
-                       args.json, single=False)
-            elif args.command == "demo":
-                _print([demo(args.out, args.connect, signing, args.speed)], args.json,
-                       single=True)
-            elif args.command == "paper":
-                summaries = run_paper(args.out_dir,
-                                      partial(fly, live_url=args.connect, signing=signing))
-                if args.json:
-                    print(json.dumps(paper_json(summaries), indent=2))
-                else:
-                    print(paper_table(summaries))
+            run_command(args, signing)
     except RunInterrupted as exc:
         kept = "" if exc.recording is None else f"; {exc.recording} is complete up to there"
         print(f"\ngroundstation: stopped by {exc}{kept}", file=sys.stderr)

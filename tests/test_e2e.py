@@ -26,12 +26,12 @@ from autopilot.controller import TrackingController, diagonal_model
 from autopilot.tracking import PAPER_GAINS
 from groundstation.client import VehicleConnection
 from groundstation.interrupts import RunInterrupted
-from groundstation.local import fly
 from groundstation.missions import save_wpl, trajectory_items
 from groundstation.paper import paper_table
 from groundstation.processes import sitl_and_autopilot
 from groundstation.recording import read_recording
 from groundstation.session import run_mission
+from groundstation.spawned_flight import fly
 from sitl.current import CurrentField, GaussMarkovParams
 from tests.helpers import controller, in_process
 from tests.process_helpers import read_port, spawned, start_autopilot, start_sitl

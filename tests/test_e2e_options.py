@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from analysis.metrics import settle_time_s
-from groundstation.local import fly
 from groundstation.recording import read_recording
+from groundstation.spawned_flight import fly
 from tests.helpers import controller, in_process
 
 VEHICLE, TRAJECTORY, LAW = "xx-auv", "linear", "qv"

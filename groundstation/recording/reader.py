@@ -38,6 +38,10 @@ _RUN_INFO_COMPONENT = "TextDocument:text"
 _NAME_COMPONENT = "RecordingInfo:name"
 
 
+_Rows = tuple[np.ndarray, np.ndarray, np.ndarray]  # one chunk's step, sim_time_ns, values
+_EventRow = tuple[int, int, str, str, str]  # sim_time_ns, order read, text, level, tree
+
+
 class MissingSignalsError(WireError, ValueError):
     """A recording has no rows for signals that were asked for."""
 
@@ -134,53 +138,24 @@ def read_recording(path: str | os.PathLike[str]) -> RecordingData:
         entry = recordings[0]
         chunks = list(reader.stream(store=entry))
 
-    parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-    event_rows: list[tuple[int, int, str, str]] = []
+    parts: dict[str, list[_Rows]] = {}
+    event_rows: list[_EventRow] = []
     data = RecordingData(application_id=entry.application_id)
     for chunk in chunks:
         entity = chunk.entity_path.lstrip("/")
         batch = chunk.to_record_batch()
         names = batch.schema.names
         if chunk.is_static:
-            if entity == "__properties" and _NAME_COMPONENT in names:
-                name = _last_static_text(batch, _NAME_COMPONENT)
-                if name is not None:
-                    data.recording_name = name
-            elif _tree_of(entity, RUN_INFO_PATH) is not None and _RUN_INFO_COMPONENT in names:
-                text = _last_static_text(batch, _RUN_INFO_COMPONENT)
-                if text is not None:
-                    tree = _tree_of(entity, RUN_INFO_PATH)
-                    if tree:
-                        data.tree_run_info[tree] = json.loads(text)
-                    else:
-                        data.run_info = json.loads(text)
+            _take_static(data, entity, batch)
             continue
         if "sim_time" not in names:
             continue
         t_ns = batch.column("sim_time").cast(pa.int64()).to_numpy(zero_copy_only=False)
         if _SCALARS_COMPONENT in names:
-            if "step" not in names:
-                continue
-            col = batch.column(_SCALARS_COMPONENT)
-            lengths = col.value_lengths().to_numpy(zero_copy_only=False)
-            keep = lengths == 1  # one scalar per row (rows with null/empty are cleared values)
-            flat = col.flatten().to_numpy(zero_copy_only=False)
-            offsets = col.offsets.to_numpy()[:-1]
-            step = batch.column("step").to_numpy(zero_copy_only=False)
-            parts.setdefault(entity, []).append(
-                (step[keep].astype(np.int64), t_ns[keep].astype(np.int64), flat[offsets[keep]])
-            )
+            if "step" in names:
+                parts.setdefault(entity, []).append(_scalar_rows(batch, t_ns))
         elif (tree := _tree_of(entity, EVENTS_PATH)) is not None and _TEXT_COMPONENT in names:
-            texts = _list_column_values(batch.column(_TEXT_COMPONENT))
-            levels = (
-                _list_column_values(batch.column(_LEVEL_COMPONENT))
-                if _LEVEL_COMPONENT in names
-                else [[] for _ in texts]
-            )
-            for i, (tx, lv) in enumerate(zip(texts, levels, strict=True)):
-                for k, text in enumerate(tx):
-                    level = str(lv[k]) if k < len(lv) else ""
-                    event_rows.append((int(t_ns[i]), len(event_rows), str(text), level, tree))
+            event_rows += _event_rows(batch, t_ns, tree, first=len(event_rows))
 
     for entity, chunks_of in parts.items():
         data.scalars[entity] = _merged_series(chunks_of)
@@ -194,6 +169,50 @@ def read_recording(path: str | os.PathLike[str]) -> RecordingData:
     return data
 
 
+def _take_static(data: RecordingData, entity: str, batch: pa.RecordBatch) -> None:
+    """The recording's name, and the run/info of the file or of a fleet's vehicle."""
+    names = batch.schema.names
+    if entity == "__properties" and _NAME_COMPONENT in names:
+        name = _last_static_text(batch, _NAME_COMPONENT)
+        if name is not None:
+            data.recording_name = name
+    elif (tree := _tree_of(entity, RUN_INFO_PATH)) is not None and _RUN_INFO_COMPONENT in names:
+        text = _last_static_text(batch, _RUN_INFO_COMPONENT)
+        if text is not None:
+            if tree:
+                data.tree_run_info[tree] = json.loads(text)
+            else:
+                data.run_info = json.loads(text)
+
+
+def _scalar_rows(batch: pa.RecordBatch, t_ns: np.ndarray) -> _Rows:
+    """(step, sim_time_ns, value) of a chunk's rows that hold one scalar (rows with null or
+    empty are cleared values)."""
+    col = batch.column(_SCALARS_COMPONENT)
+    lengths = col.value_lengths().to_numpy(zero_copy_only=False)
+    keep = lengths == 1
+    flat = col.flatten().to_numpy(zero_copy_only=False)
+    offsets = col.offsets.to_numpy()[:-1]
+    step = batch.column("step").to_numpy(zero_copy_only=False)
+    return step[keep].astype(np.int64), t_ns[keep].astype(np.int64), flat[offsets[keep]]
+
+
+def _event_rows(batch: pa.RecordBatch, t_ns: np.ndarray, tree: str,
+                first: int) -> list[_EventRow]:
+    """(time, order, text, level, tree) of each text of a chunk; `first` numbers them on from
+    the events read before, so that a sort keeps the file's order among equal times."""
+    names = batch.schema.names
+    texts = _list_column_values(batch.column(_TEXT_COMPONENT))
+    levels = (_list_column_values(batch.column(_LEVEL_COMPONENT))
+              if _LEVEL_COMPONENT in names else [[] for _ in texts])
+    rows: list[_EventRow] = []
+    for i, (tx, lv) in enumerate(zip(texts, levels, strict=True)):
+        for k, text in enumerate(tx):
+            level = str(lv[k]) if k < len(lv) else ""
+            rows.append((int(t_ns[i]), first + len(rows), str(text), level, tree))
+    return rows
+
+
 def _tree_of(entity: str, path: str) -> str | None:
     """"" for `path` itself, "vehicle_K" for `vehicle_K/path` (a fleet's vehicle), else None."""
     if entity == path:
@@ -202,7 +221,7 @@ def _tree_of(entity: str, path: str) -> str | None:
     return tree if rest == path and tree.startswith(VEHICLE_TREE_PREFIX) else None
 
 
-def _merged_series(chunks_of: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> ScalarSeries:
+def _merged_series(chunks_of: list[_Rows]) -> ScalarSeries:
     """One entity's chunks as one series sorted by (time, step), duplicates dropped."""
     step = np.concatenate([c[0] for c in chunks_of])
     t_ns = np.concatenate([c[1] for c in chunks_of])

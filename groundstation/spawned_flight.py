@@ -1,4 +1,4 @@
-"""Fly one mission against SITL and autopilot started here as child processes on free ports."""
+"""One mission flown against a SITL and an autopilot spawned here as child processes."""
 
 from __future__ import annotations
 
