@@ -26,12 +26,12 @@ from autopilot.controller import TrackingController, diagonal_model
 from autopilot.laws import LAWS
 from groundstation.client import VehicleConnection
 from groundstation.interrupts import RunInterrupted
-from groundstation.local import fly
 from groundstation.missions import save_wpl, trajectory_items
 from groundstation.paper import paper_table
 from groundstation.processes import sitl_and_autopilot
 from groundstation.recording import read_recording
 from groundstation.session import run_mission
+from groundstation.spawned_flight import fly
 from sitl.current import CurrentField, GaussMarkovParams
 from tests.helpers import controller, in_process
 from tests.process_helpers import read_port, spawned, start_autopilot, start_sitl
@@ -230,7 +230,7 @@ def test_a_signal_inside_the_telemetry_listener_leaves_no_hole(tmp_path: Path,
     """The signal lands while a telemetry sample is being decoded (simulated by raising there,
     as the handler would): that sample is lost, and no later one may be recorded, though the
     disarm on the way out still reads the link."""
-    from groundstation import session
+    from groundstation import mission_run
 
     seen = {"samples": 0}
 
@@ -246,7 +246,7 @@ def test_a_signal_inside_the_telemetry_listener_leaves_no_hole(tmp_path: Path,
                 raise RunInterrupted("SIGTERM")
             return TELEMETRY.decode(msg)
 
-    monkeypatch.setattr(session, "TELEMETRY", DecodeThenInterrupt())
+    monkeypatch.setattr(mission_run, "TELEMETRY", DecodeThenInterrupt())
     out = tmp_path / "hole.rrd"
     labels = {"vehicle": "ropos", "trajectory": "linear", "controller": "qv"}
     conn = VehicleConnection(("127.0.0.1", 0))
