@@ -250,11 +250,11 @@ class Commander:
             self._gcs_action_taken = ": the vehicle was disarmed"
             return
         t = "" if self.mission is None or now.obs is None else (
-            f" at mission time {self.mission.time_s(now.obs.step):.1f} s")
+            f" since mission time {self.mission.time_s(now.obs.step):.1f} s")
         if action is GcsAction.HOLD:
             self.set_mode(MODE_POSHOLD, now)
         elif action is GcsAction.STOP:
             self.failsafe_disarm()
-        self._gcs_action_taken = f"; failsafe: {ACTION_WORDS[action]} since{t}"
+        self._gcs_action_taken = f"; failsafe: {ACTION_WORDS[action]}{t}"
         self._fx.say(_M.MAV_SEVERITY_CRITICAL, f"Ground station lost: no HEARTBEAT for "
                                                f"{silent_s:.1f} s: {ACTION_WORDS[action]}")

@@ -66,7 +66,10 @@ class LossyRelay(threading.Thread):
     a socket of its own, whose replies go back to the client's last address."""
 
     def __init__(self, server_port: int, seed: int, *, drop: float = 0.10,
-                 duplicate: float = 0.05, reorder: float = 0.05) -> None:
+                 duplicate: float = 0.05, reorder: float = 0.05,
+                 duplicate_first_telemetry: int = 0) -> None:
+        """`duplicate_first_telemetry`: so many datagrams with QVTLM records in each direction
+        are duplicated whatever the draw (a short run may otherwise draw no duplicate at all)."""
         super().__init__(daemon=True, name=f"relay->{server_port}")
         if not 0.0 <= drop + duplicate + reorder <= 1.0:
             raise ValueError("the probabilities must add up to at most 1")
@@ -78,6 +81,7 @@ class LossyRelay(threading.Thread):
         self.client: Address | None = None
         self.rng = np.random.default_rng(seed)
         self.p = (drop, duplicate, reorder)
+        self.forced_duplicates = duplicate_first_telemetry
         self.ways = {d: _Direction() for d in DIRECTIONS}
         self._stop_event = threading.Event()
 
@@ -131,6 +135,8 @@ class LossyRelay(threading.Thread):
             way.telemetry.append(record)
         drop, duplicate, reorder = self.p
         u = self.rng.random()
+        if record is not None and len(way.telemetry) <= self.forced_duplicates:
+            u = drop  # within [drop, drop + duplicate): this one is duplicated
         if u < drop:
             way.counts.dropped += 1
         elif u < drop + duplicate:

@@ -123,7 +123,7 @@ def test_losing_the_ground_station_armed_holds_position_and_says_so_on_its_retur
     assert node.texts[-1] == (m.MAV_SEVERITY_CRITICAL,
                               "Ground station lost: no HEARTBEAT for 3.5 s: holding position")
     cmd.on_gcs_back(12.5)
-    assert node.texts[-1][1] == "Ground station back after 12.5 s; failsafe: holding position since"
+    assert node.texts[-1][1] == "Ground station back after 12.5 s; failsafe: holding position"
 
 
 def test_losing_the_sitl_disarms() -> None:

@@ -38,11 +38,13 @@ def test_a_silent_ground_station_makes_the_vehicle_hold_and_is_told_on_its_retur
             assert re.fullmatch(r"Ground station lost: no HEARTBEAT for 1\.\d s: holding "
                                 r"position", lost.rstrip("\x00"))
             conn.send_heartbeats = True
-            back = conn.wait_for(lambda m: m.get_type() == "STATUSTEXT"
-                                 and decode_char_field(m.text).startswith("Ground station back"),
-                                 10.0, "the report on our return")
-            assert "failsafe: holding position" in decode_char_field(back.text) + "".join(
-                t for t in conn.statustexts[-2:])
+            # the report is longer than one STATUSTEXT: wait until its chunks are joined
+            conn.wait_for(lambda m: any(t.startswith("Ground station back")
+                                        for t in conn.statustexts), 10.0,
+                          "the report on our return")
+            (back,) = [t for t in conn.statustexts if t.startswith("Ground station back")]
+            assert re.fullmatch(r"Ground station back after 1\.\d s; failsafe: holding position",
+                                back)
         finally:
             conn.close()
 

@@ -88,7 +88,7 @@ def test_the_return_is_reported_with_what_the_failsafe_did() -> None:
     (text,) = lost_texts(replies)
     # 5 steps of 30 ms flown: the mission time when it tripped is 4 steps in
     assert text.startswith("Ground station back after 12.5 s; failsafe: holding position "
-                           "since at mission time 0.1")
+                           "since mission time 0.1")
     # the operator takes it from here, as in ArduPilot
     assert h.node.commander.mode == ARDUSUB_POSHOLD
 

@@ -108,7 +108,8 @@ def fly(tmp: Path, name: str, seeds: tuple[int, int] | None) -> Flown:
             sitl, sitl_port = start_sitl(spawn, "--truth", f"127.0.0.1:{conn.extra_port('truth')}")
             gcs_port = conn.port
             if seeds is not None:
-                relays = (LossyRelay(sitl_port, seeds[0]), LossyRelay(conn.port, seeds[1]))
+                relays = (LossyRelay(sitl_port, seeds[0]),
+                          LossyRelay(conn.port, seeds[1], duplicate_first_telemetry=1))
                 for relay in relays:
                     relay.start()
                 sitl_port, gcs_port = relays[0].port, relays[1].port
