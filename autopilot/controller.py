@@ -88,7 +88,9 @@ class TrackingController:
 
     @property
     def effective_kv(self) -> np.ndarray:
-        return np.array(self._law.effective_kv(self.cfg, self.model))
+        """The velocity gain each axis applies (eq. 42's factor in, for QV), as the law's
+        constants hold it."""
+        return np.array([self.consts.loop.kv_x, self.consts.loop.kv_y])
 
     def stability_warnings(self) -> list[str]:
         """The NED axes whose error dynamics s^3 + k_v s^2 + k_p s + k_I are unstable: by

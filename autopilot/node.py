@@ -33,7 +33,7 @@ from autopilot.param_table import controller_from_params, param_specs
 from autopilot.step_record import telemetry_message
 from autopilot.sticks import Sticks
 from autopilot.streams import SITL_READY, Streams
-from autopilot.tracking import IntegralState, hand_point
+from autopilot.tracking import IntegralState, hand_point, output_of
 from autopilot.vehicle_status import VehicleStatus
 from wire.codec import MavlinkMessage, mavlink
 from wire.errors import MissionRejected
@@ -267,7 +267,7 @@ class AutopilotNode:
         psi_unwrapped = self._psi_unwrapped
 
         def record() -> MavlinkMessage:
-            ran = None if control is None else (control[0], control[1].output()[0])
+            ran = None if control is None else (control[0], output_of(control[1])[0])
             return telemetry_message(
                 obs, psi_unwrapped_rad=psi_unwrapped, hand_m=hand_point(
                     obs.eta, ctrl.cfg.hand_point_l_m), f=f, s_f=ctrl.cfg.s_f,

@@ -10,6 +10,7 @@ parameter table keeps within the vehicle file's). State layout and frames are th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -30,8 +31,9 @@ class Plant:
     def from_vehicle(vehicle: Vehicle, integrator: str = "bs3") -> Plant:
         return Plant(plant_constants(vehicle), integrator)
 
-    @property
+    @cached_property
     def stepper(self) -> Stepper:
+        """Looked up once: `step_floats` runs every control step."""
         return get_stepper(self.integrator)
 
     def step(

@@ -11,7 +11,8 @@ when still outside at the end: the summary's "not settled"). Full per-step logs 
 when asked for (`log=True`). Scenarios run in threads over chunks (`workers`, default every
 core): the compiled loop releases the GIL.
 
-A law without a compiled step is refused, naming it. The constants of each scenario are the
+Every registered law has its compiled step (`_STEP`); a name that is no law is refused, naming
+it. The constants of each scenario are the
 named tuples the one-at-a-time path builds (`TrackingController.consts`, `Plant.consts`), read
 from the very objects made through the autopilot's parameter table, so a value the autopilot
 would refuse is refused here too. Frames and units are those of `sitl.dynamics`.
@@ -232,14 +233,20 @@ class _Prepared:
     x0: tuple[float, float, float, float, float, float]
 
 
+def _controllers(scenarios: Sequence[Scenario]) -> dict[tuple[object, ...], TrackingController]:
+    """Each distinct controller of the batch, built once through the parameter table (an
+    unknown law, or a value the autopilot would refuse, is named here, before any thread)."""
+    out: dict[tuple[object, ...], TrackingController] = {}
+    for sc in scenarios:
+        key = _controller_key(sc)
+        if key not in out:
+            law_named(sc.law)  # every registered law has its compiled step in _STEP
+            out[key] = build_controller(sc)
+    return out
+
+
 def _prepare(sc: Scenario, steps: int, dt_s: float,
              controllers: dict[tuple[object, ...], TrackingController]) -> _Prepared:
-    law_named(sc.law)  # an unknown law is named here
-    if sc.law not in _STEP:
-        raise ValueError(f"the batch path has no compiled step for law {sc.law!r}")
-    key = _controller_key(sc)
-    if key not in controllers:
-        controllers[key] = build_controller(sc)
     CurrentField(sc.current_ned_m_s, sc.gauss_markov, sc.seed)  # its checks
     vx, vy = float(sc.current_ned_m_s[0]), float(sc.current_ned_m_s[1])
     if sc.gauss_markov is None:
@@ -252,7 +259,7 @@ def _prepare(sc: Scenario, steps: int, dt_s: float,
         noise = np.random.default_rng(sc.seed).standard_normal((steps, 2))
     start = vehicle_file(sc.vehicle).model.start_eta if sc.start is None else sc.start
     x0 = (float(start[0]), float(start[1]), float(start[2]), 0.0, 0.0, 0.0)
-    return _Prepared(controllers[key], _plant(sc.vehicle),
+    return _Prepared(controllers[_controller_key(sc)], _plant(sc.vehicle),
                      reference_table(sc.trajectory, sc.speed_scale, steps, dt_s), noise,
                      current, x0)
 
@@ -263,10 +270,9 @@ def _empty_logs() -> tuple[np.ndarray, ...]:
 
 
 def _run_part(scenarios: Sequence[Scenario], part: np.ndarray, steps_of: np.ndarray,
-              dt_s: float, m: np.ndarray, x_final: np.ndarray,
-              logs: BatchLogs | None) -> tuple[float, float]:
+              dt_s: float, controllers: dict[tuple[object, ...], TrackingController],
+              m: np.ndarray, x_final: np.ndarray, logs: BatchLogs | None) -> tuple[float, float]:
     """The scenarios of `part`, one after another (in one thread); (setup, loop) seconds."""
-    controllers: dict[tuple[object, ...], TrackingController] = {}
     setup = loop = 0.0
     for i in part:
         ts = time.perf_counter()
@@ -309,13 +315,14 @@ def simulate_batch(scenarios: Sequence[Scenario], dt_s: float = DT_S, *, log: bo
         logs = BatchLogs(np.full((n, s, 6), np.nan), np.full((n, s, 2), np.nan),
                          np.full((n, s, 4), np.nan), np.full((n, s, 4), np.nan),
                          np.zeros((n, s), dtype=bool), np.full((n, s, 2), np.nan))
+    controllers = _controllers(scenarios)
     parts = np.array_split(np.arange(n), min(workers, n))
     if len(parts) == 1:
-        times = [_run_part(scenarios, parts[0], steps_of, dt_s, m, x_final, logs)]
+        times = [_run_part(scenarios, parts[0], steps_of, dt_s, controllers, m, x_final, logs)]
     else:
         with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-            times = list(pool.map(lambda p: _run_part(scenarios, p, steps_of, dt_s, m,
-                                                      x_final, logs), parts))
+            times = list(pool.map(lambda p: _run_part(scenarios, p, steps_of, dt_s, controllers,
+                                                      m, x_final, logs), parts))
     setup = sum(t[0] for t in times)
     loop = sum(t[1] for t in times)
     return BatchResult(_finish(m, steps_of, dt_s), x_final, steps_of, logs, setup_s=setup,

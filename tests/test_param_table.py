@@ -70,3 +70,25 @@ def test_the_in_process_controller_comes_through_the_table() -> None:
     # a value the autopilot would refuse is refused here too, naming the parameter
     with pytest.raises(ParamRangeError, match="LIM_YAW_NM"):
         controller_for("cl", XX_AUV, values={"LIM_YAW_NM": 2 * XX_AUV.model.max_yaw_moment_Nm})
+
+
+@pytest.mark.parametrize("law", ["qv", "cl"])
+def test_a_law_reads_exactly_the_parameters_its_entry_names(law: str) -> None:
+    """`LAWS[law].param_names`: changing one of them changes the law's constants; changing any
+    other tunable value of the table leaves them as they were."""
+    from autopilot.laws import LAWS
+
+    file = load_vehicle_file("ropos")
+    specs = {s.name: s for s in param_specs(law, file)}
+    base = controller_for(law, file).consts
+    names = set(LAWS[law].param_names)
+    assert names <= set(specs)
+    for name, spec in specs.items():
+        if name == "CTRL_TYPE":
+            continue  # chooses the law itself
+        if spec.whole:
+            value = 1.0 - spec.default  # the switches CTRL_EQ42, CTRL_AW, FS_GCS_ENABLE: 0 <-> 1
+        else:
+            value = spec.default * 0.5 if spec.default * 0.5 >= spec.min else spec.default * 1.5
+        changed = controller_for(law, file, values={name: value}).consts
+        assert (changed != base) == (name in names), name

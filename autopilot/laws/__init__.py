@@ -1,7 +1,8 @@
 """The tracking laws, registered once: `LAWS[name]` gives a law's per-step float function
-(`.step`), how its constants are made from the settings and the model (`.constants`), the
-velocity gains it applies (`.effective_kv`), its paper gains, the parameters it reads and its
-numeric code (CTRL_TYPE, the telemetry's `law` field: `wire.modes.LAW_NAMES`).
+(`.step`), how its constants are made from the settings and the model (`.constants`, a named
+tuple whose `loop` holds the outer loop's gains as the law applies them), its paper gains, the
+parameters it reads and its numeric code (CTRL_TYPE, the telemetry's `law` field:
+`wire.modes.LAW_NAMES`).
 
 One module per law (`qv`, `cl`), plus what they share (`loop`: the outer loop, the clip and
 anti-windup) and the QV diagnostics (`diagnostics`). Every per-step function is plain floats and
@@ -31,7 +32,6 @@ class Law:
     title: str
     step: Callable[..., StepFloats]  # (x, y, psi, u, v, r, ref, E, consts, dt_s)
     constants: Callable[[ControllerConfig, Vehicle], Any]  # -> the named tuple `step` takes
-    effective_kv: Callable[[ControllerConfig, Vehicle], tuple[float, float]]
     paper_gains: Gains
     param_names: tuple[str, ...]  # the parameters the law reads
 
@@ -42,10 +42,10 @@ class Law:
 
 
 LAWS: dict[str, Law] = {law.name: law for law in (
-    Law("qv", "quasi-velocity, the seed's", qv.step, qv.constants, qv.effective_kv,
-        qv.PAPER_GAINS, (*_COMMON_PARAMS, "CTRL_EQ42")),
-    Law("cl", "classic, Paliotta et al.", cl.step, cl.constants, cl.effective_kv,
-        cl.PAPER_GAINS, _COMMON_PARAMS),
+    Law("qv", "quasi-velocity, the seed's", qv.step, qv.constants, qv.PAPER_GAINS,
+        (*_COMMON_PARAMS, "CTRL_EQ42")),
+    Law("cl", "classic, Paliotta et al.", cl.step, cl.constants, cl.PAPER_GAINS,
+        _COMMON_PARAMS),
 )}
 assert tuple(LAWS) == LAW_NAMES, "every law the wire numbers is registered, in its order"
 

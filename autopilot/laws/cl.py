@@ -91,11 +91,6 @@ class CLConsts(NamedTuple):
     loop: LoopConsts
 
 
-def effective_kv(cfg: ControllerConfig, model: Vehicle) -> tuple[float, float]:
-    del model  # the CL law applies k_v as given
-    return cfg.gains.kv_x, cfg.gains.kv_y
-
-
 def constants(cfg: ControllerConfig, model: Vehicle) -> CLConsts:
     """The law's constants for `model` (the controller's own, which may differ from the plant)."""
     pm = pivot_model(model.M, model.D, model.B)

@@ -19,7 +19,7 @@ Frames: NED; xi = [hand point north, east, its water-relative velocity north, ea
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 RefFloats = tuple[float, float, float, float, float, float]
 """A reference as plain floats: (p_x, p_y, v_x, v_y, a_x, a_y), NED."""
@@ -50,12 +50,6 @@ class StepFloats(NamedTuple):
     current_estimate: tuple[float, float]  # V_hat [x, y] m/s
     mu: tuple[float, float]
     E_next: tuple[float, float]
-
-    def output(self) -> tuple[Any, Any]:
-        """The same as arrays (`autopilot.tracking.output_of`), for the node's records."""
-        from autopilot.tracking import output_of  # the array view stands on this module
-
-        return output_of(self)
 
 
 def outer_loop(xi: tuple[float, float, float, float], ref: RefFloats, E: tuple[float, float],
