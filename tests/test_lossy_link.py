@@ -116,6 +116,13 @@ def fly(tmp: Path, name: str, seeds: tuple[int, int] | None) -> Flown:
             start_autopilot(spawn, sitl_port, gcs_port, gcs_port)
             summary = run_mission(conn, trajectory_items("linear")[:4], out, LABELS,
                                   with_truth=True)
+            # the station keeping after the mission: the comparison below reads the step after
+            # the last mission step, so the SITL is stopped only once it has computed that step
+            # (run_mission returns on the report of mission end, which may beat it)
+            deadline = time.monotonic() + 60.0
+            while (not any(t["step"] > MISSION_STEPS for t in truth)
+                   and time.monotonic() < deadline):
+                conn.poll(0.1)
             sitl.terminate()
             _, err = sitl.communicate(timeout=30)
             assert sitl.returncode == 0 and b"Traceback" not in err, err
