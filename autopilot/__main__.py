@@ -42,10 +42,11 @@ from wire.links import (
 from wire.modes import LAW_NAMES
 from wire.shutdown import stop_requested_flag
 from wire.signing import Signing, Verdict, refusal_message
+from wire.spin_window import SpinWindow
 from wire.vehicle import Vehicle, VehicleFile, load_vehicle_file
 
-HOT_S = 0.002  # a state answered this recently: the lockstep runs as fast as it can
-SPIN_S = 150e-6  # then the next state is polled for this long before the loop sleeps
+SPIN_START_S = 150e-6  # the next state is polled for this long until answer times are known
+SPIN_CAP_S = 0.002  # and never longer (a paced lockstep answers in tens of ms: no polling)
 GCS_DATAGRAMS_PER_TURN = 16  # then the SITL link is served again
 DEFAULT_GCS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
 API_PORT = 14540
@@ -164,7 +165,7 @@ class _Shell:
         for i, link in enumerate(self.links):
             self.selector.register(link.sock, selectors.EVENT_READ, i)
         self.intake = SitlIntake(node)
-        self.last_state_s = -math.inf  # when the last state was answered
+        self.spin = SpinWindow(SPIN_START_S, SPIN_CAP_S)  # the command sent -> the next state
 
     def dispatch(self, out: Outbox) -> None:
         for msg in out.to_sitl:
@@ -193,8 +194,9 @@ class _Shell:
                 _say(fed.said)
             self.dispatch(fed.out)
             if fed.obs is not None:
+                self.spin.answered(now)
                 self.dispatch(self.node.on_sitl(fed.obs, now))
-                self.last_state_s = now
+                self.spin.sent(time.monotonic())
                 self.dispatch(self.node.take_records())  # built once the command has gone
 
     def serve_gcs(self, i: int) -> None:
@@ -215,10 +217,10 @@ class _Shell:
                 next_sitl_hello = now + (1.0 if self.intake.dt_us is not None else 0.5)
             flush_s = min(link.flush_deadline() for link in links) if links else math.inf
             timeout = max(0.0, min(node.next_deadline(), flush_s, now + 0.5) - now)
-            # a lockstep running hot (a state answered within HOT_S) is waited for by polling a
-            # little (SPIN_S) before sleeping: a wake-up costs more than the SITL's step
-            if (time.monotonic() - self.last_state_s < HOT_S
-                    and spin_for(self.sitl_link.sock, SPIN_S)):
+            # the next state, when it is due within the window, is polled for before sleeping:
+            # waking costs more than the SITL's step
+            spin_s = self.spin.awaiting(time.monotonic())
+            if spin_s > 0.0 and spin_for(self.sitl_link.sock, spin_s):
                 timeout = 0.0
             ready = {key.data for key, _ in self.selector.select(timeout)}
             # the lockstep first, and again after each ground-station link's share: a flood of

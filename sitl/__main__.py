@@ -33,12 +33,13 @@ from wire.links import Address, LinkSpec, UdpLink, spin_for
 from wire.messages import dt_to_usec
 from wire.shutdown import stop_requested_flag
 from wire.signing import Signing, refusal_message
+from wire.spin_window import SpinWindow
 from wire.vehicle import Vehicle, load_vehicle
 
 SITL_SYSTEM_ID = 1  # instance 0's: `--instance N` makes it N + 1, its vehicle's
 SITL_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # not the autopilot (1)
-HOT_S = 0.002  # a state sent this recently at --speed 0: the lockstep runs flat out
-SPIN_S = 300e-6  # then the command is polled for this long before the loop sleeps
+SPIN_START_S = 300e-6  # at --speed 0 the command is polled for this long until answer times
+SPIN_CAP_S = 0.002  # are known, and never longer
 PEER_TIMEOUT_S = 2.0  # an autopilot silent this long may be replaced by another
 
 
@@ -123,7 +124,7 @@ class _Shell:
         self.truth = truth
         self.outgoing: list[Outgoing] = []
         self.watch = AutopilotWatch(PEER_TIMEOUT_S)  # says when the autopilot falls silent
-        self.last_sent_s = -math.inf  # when a state last went out
+        self.spin = SpinWindow(SPIN_START_S, SPIN_CAP_S)  # the state sent -> its command
         self.faults_told = 0
         # one autopilot at a time; another takes over once it falls silent (raises OSError)
         self.link = UdpLink(LinkSpec("udpin", *listen),
@@ -147,20 +148,22 @@ class _Shell:
         due = self.sim.next_deadline()
         deadline = min(math.inf if due is None else due, self.link.flush_deadline())
         timeout = 0.5 if deadline == math.inf else max(0.0, deadline - time.monotonic())
-        # a lockstep running hot: the command is polled for a little before the loop sleeps
-        if (self.sim.speed == 0.0 and time.monotonic() - self.last_sent_s < HOT_S
-                and spin_for(self.link.sock, SPIN_S)):
+        # at --speed 0 the command, when due within the window, is polled for before sleeping
+        spin_s = self.spin.awaiting(time.monotonic()) if self.sim.speed == 0.0 else 0.0
+        if spin_s > 0.0 and spin_for(self.link.sock, spin_s):
             timeout = 0.0
         return min(timeout, 0.5)
 
     def _receive(self) -> None:
         link = self.link
         for msg in (msgs := link.receive(1)):  # one a turn: no failed read a step
+            if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
+                self.spin.answered(time.monotonic())
             self.outgoing.append(self.sim.on_message(msg, time.monotonic()))
         for out in self.outgoing:  # the next state at once, before the bookkeeping
             for msg in out.to_autopilot:
                 link.send(msg)
-                self.last_sent_s = time.monotonic()
+                self.spin.sent(time.monotonic())
             out.to_autopilot.clear()
         back_s = self.watch.heard(time.monotonic()) if msgs else None
         if back_s is not None:
