@@ -61,6 +61,9 @@ READY_STATES = frozenset({mavlink.MAV_STATE_STANDBY, mavlink.MAV_STATE_ACTIVE})
 
 
 GCS_HEARTBEAT_S = 1.0  # our HEARTBEAT's period, as MAVLink asks of every component
+# datagrams read from one socket a poll: a vehicle sending faster than we decode cannot keep us
+# from our own HEARTBEAT (its ground-station failsafe) or from the other sockets
+DATAGRAMS_PER_POLL = 256
 VEHICLE_HOLD_S = 2.0  # a vehicle silent this long may be replaced by another (a restarted one)
 
 
@@ -178,7 +181,7 @@ class VehicleConnection:
         got: list[MavlinkMessage] = []
         for sock in ready:
             name, link = by_sock[sock]
-            for msg in link.receive():
+            for msg in link.receive(DATAGRAMS_PER_POLL):
                 if name is None:
                     if self.system_id is not None and msg.get_srcSystem() != self.system_id:
                         continue  # another vehicle's (sent to our port before ours was heard)

@@ -8,11 +8,9 @@ checked without sockets, on samples lost, repeated and reordered on purpose."""
 from __future__ import annotations
 
 import math
-import re
 import socket
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +20,12 @@ from groundstation.client import VehicleConnection
 from groundstation.mission_run import MissionRun
 from groundstation.missions import trajectory_items
 from groundstation.recording import Recorder, read_recording
-from groundstation.session import run_mission
-from tests.process_helpers import spawned, start_autopilot, start_sitl
+from tests.lossy_flight import Flown, RelayFates, fly
+from tests.process_helpers import spawned
 from tests.relay import LossyRelay, lost_steps
 from wire.codec import Codec, mavlink
 from wire.modes import MODE_AUTO
-from wire.records import TELEMETRY, TRUTH
+from wire.records import TELEMETRY
 
 DT_S = 0.03
 MISSION_S = 5.0  # home, p_d(0), the speed, p_d(5 s): one 5 s segment of the seed's line
@@ -84,64 +82,13 @@ def test_missions_go_up_and_come_back_exactly_through_a_lossy_link() -> None:
 # --- one scenario, lossless and through two lossy links -------------------------------------
 
 
-@dataclass
-class Flown:
-    recording: Path
-    summary: dict
-    truth: dict[int, list[float]]  # every TRUTH record the SITL sent, by step
-    truth_records: int
-    sitl_steps: int  # the SITL's own count, from its last line
-    relays: tuple[LossyRelay, LossyRelay] | None
-
-
-def fly(tmp: Path, name: str, seeds: tuple[int, int] | None) -> Flown:
-    """The 5 s mission with the SITL at --speed 0; with `seeds`, a relay on the SITL link and one
-    on the ground-station link. Truth goes straight to the ground station (not relayed)."""
-    conn = VehicleConnection(("127.0.0.1", 0), {"truth": ("127.0.0.1", 0)})
-    truth: list[dict[str, float]] = []
-    conn.on_message(lambda m: truth.append(TRUTH.decode(m)) if TRUTH.matches(m) else None,
-                    "truth")
-    relays: tuple[LossyRelay, LossyRelay] | None = None
-    out = tmp / f"{name}.rrd"
-    try:
-        with spawned() as spawn:
-            sitl, sitl_port = start_sitl(spawn, "--truth", f"127.0.0.1:{conn.extra_port('truth')}")
-            gcs_port = conn.port
-            if seeds is not None:
-                relays = (LossyRelay(sitl_port, seeds[0]),
-                          LossyRelay(conn.port, seeds[1], duplicate_first_telemetry=1))
-                for relay in relays:
-                    relay.start()
-                sitl_port, gcs_port = relays[0].port, relays[1].port
-            start_autopilot(spawn, sitl_port, gcs_port, gcs_port)
-            summary = run_mission(conn, trajectory_items("linear")[:4], out, LABELS,
-                                  with_truth=True)
-            # the station keeping after the mission: the comparison below reads the step after
-            # the last mission step, so the SITL is stopped only once it has computed that step
-            # (run_mission returns on the report of mission end, which may beat it)
-            deadline = time.monotonic() + 60.0
-            while (not any(t["step"] > MISSION_STEPS for t in truth)
-                   and time.monotonic() < deadline):
-                conn.poll(0.1)
-            sitl.terminate()
-            _, err = sitl.communicate(timeout=30)
-            assert sitl.returncode == 0 and b"Traceback" not in err, err
-            sitl_steps = int(re.search(rb"stopped at step (\d+)", err).group(1))
-            deadline = time.monotonic() + 10.0
-            while len(truth) < sitl_steps and time.monotonic() < deadline:
-                conn.poll(0.1)  # the truth records still in the socket
-    finally:
-        conn.close()
-        for relay in relays or ():
-            relay.stop()
-    by_step = {round(t["step"]): [t[f] for f in TRUTH.fields] for t in truth}
-    return Flown(out, summary, by_step, len(truth), sitl_steps, relays)
-
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Flown, Flown]]:
     tmp = tmp_path_factory.mktemp("lossy")
-    yield fly(tmp, "lossless", None), fly(tmp, "lossy", (11, 12))
+    items = trajectory_items("linear")[:4]
+    yield (fly(tmp, "lossless", items, None, LABELS),
+           fly(tmp, "lossy", items, (RelayFates(11), RelayFates(12, duplicate_first_telemetry=1)),
+               LABELS))
 
 
 def test_the_lockstep_through_two_lossy_links_ends_where_the_lossless_run_ends(runs) -> None:
