@@ -9,11 +9,11 @@ m/s, irrotational and held constant over an integration step.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
+from wire.trig import cos_sin
 from wire.vehicle import Vehicle
 
 STATE_SIZE = 6
@@ -65,14 +65,19 @@ def kinetic_energy_J(M: np.ndarray, nu_r: np.ndarray) -> float:
     return 0.5 * float(nu_r @ M @ nu_r)
 
 
+Inputs = tuple[float, float, float, float]
+"""u = (T_u N, T_r N m, V_x m/s, V_y m/s): the force and the current, held over a step."""
+
+
 def derivative(
-    t: float, x: tuple[float, float, float, float, float, float], f_u: float, f_r: float,
-    vx: float, vy: float, p: PlantConsts,
+    t: float, x: tuple[float, float, float, float, float, float], inputs: Inputs,
+    p: PlantConsts,
 ) -> tuple[float, float, float, float, float, float]:
-    """x' = F(t, x, f; V) for state x, force (f_u, f_r), current (vx, vy). Pure, plain floats
+    """x' = F(t, x, f; V) for state x, inputs (f_u, f_r, V_x, V_y). Pure, plain floats
     (numba compiles it as it is, for the batch path)."""
+    f_u, f_r, vx, vy = inputs
     psi, u, v, r = x[2], x[3], x[4], x[5]
-    c, s = math.cos(psi), math.sin(psi)
+    c, s = cos_sin(psi)
     c13 = -p.m22 * v - p.m23 * r  # C(nu_r) of seed eq. (3): skew-symmetric
     c23 = p.m11 * u
     rhs1 = (p.b11 * f_u + p.b12 * f_r) - c13 * r - (p.d11 * u + p.d12 * v + p.d13 * r)

@@ -50,7 +50,7 @@ class Plant:
         dt_s: float,
     ) -> tuple[float, ...]:
         """`step` on plain floats, for loops that run many steps."""
-        return self.stepper(derivative, t_s, x, dt_s, f_u, f_r, vx, vy, self.consts)
+        return self.stepper(derivative, t_s, x, dt_s, (f_u, f_r, vx, vy), self.consts)
 
 
 def initial_state(vehicle: Vehicle, start: tuple[float, float, float] | None = None) -> np.ndarray:

@@ -4,23 +4,23 @@
 run: the law's step from `autopilot.laws.LAWS`, the plant's `sitl.dynamics.derivative` under
 `sitl.integrators.bs3_step`, the current's `sitl.current.gauss_markov_next` and the diagnostics
 of `autopilot.laws.diagnostics`, each compiled by numba from its own source
-(`studies.compiled`). What is here is only the loop over the steps and scenarios and the
-summary metrics, accumulated on the fly with the definitions of `analysis.metrics` /
-`analysis.summary` (settle time = the last time the hand-point error is outside the band, NaN
+(`studies.compiled`). Scenarios that share a law, a mission and a duration fly together in tiles
+of `TILE` lanes (`studies.tile_kernel`: the loop over the lanes runs several at a time); what is
+here is the grouping, the packing of each tile's constants (`studies.lanes`), the threads over
+the tiles (`workers`, default every core: the compiled loop releases the GIL) and the summary
+metrics' last step (settle time = the last time the hand-point error is outside the band, NaN
 when still outside at the end: the summary's "not settled"). Full per-step logs are kept only
-when asked for (`log=True`). Scenarios run in threads over chunks (`workers`, default every
-core): the compiled loop releases the GIL.
+when asked for (`log=True`).
 
-Every registered law has its compiled step (`_STEP`); a name that is no law is refused, naming
-it. The constants of each scenario are the
-named tuples the one-at-a-time path builds (`TrackingController.consts`, `Plant.consts`), read
-from the very objects made through the autopilot's parameter table, so a value the autopilot
-would refuse is refused here too. Frames and units are those of `sitl.dynamics`.
+Every registered law has its compiled step; a name that is no law is refused, naming it. The
+constants of each scenario are the named tuples the one-at-a-time path builds
+(`TrackingController.consts`, `Plant.consts`), read from the very objects made through the
+autopilot's parameter table, so a value the autopilot would refuse is refused here too. Frames
+and units are those of `sitl.dynamics`.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Sequence
@@ -28,113 +28,25 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
-import numba
 import numpy as np
 
-from analysis.metrics import SETTLE_BAND_M, WIDE_SETTLE_BAND_M
 from analysis.trajectories import PAPER_TRAJECTORIES
 from autopilot.controller import TrackingController
-from autopilot.laws import LAWS, law_named
-from autopilot.laws.diagnostics import diagnostics
-from sitl.current import CurrentField, gauss_markov_coefficients, gauss_markov_next
-from sitl.dynamics import PlantConsts, derivative, plant_constants
-from sitl.integrators import bs3_step
-from studies.compiled import compiled
+from autopilot.laws import law_named
+from sitl.current import CurrentField, gauss_markov_coefficients
+from sitl.dynamics import PlantConsts, plant_constants
+from studies.lanes import pack
 from studies.scenarios import DT_S, Scenario, build_controller, scaled_reference, vehicle_file
-
-_STEP = {name: compiled(law.step) for name, law in LAWS.items()}  # numba compiles on first use
-_PLANT_STEP = compiled(bs3_step)
-_DERIVATIVE = compiled(derivative)
-_DIAGNOSTICS = compiled(diagnostics)
-_GM_NEXT = compiled(gauss_markov_next)
-SETTLE_BAND = SETTLE_BAND_M
-WIDE_BAND = WIDE_SETTLE_BAND_M
-
-# the on-the-fly metrics, one row per scenario
-METRIC_NAMES = (
-    "last_out_band", "last_out_wide", "final_error_m", "max_abs_tau_u_N", "max_abs_tau_r_Nm",
-    "saturated_steps", "sum_K1", "sum_K2", "sum_K3", "sum_K", "sum_K1_ned", "sum_K2_ned",
-    "max_abs_delta_zeta2_m_s", "current_estimate_x_m_s", "current_estimate_y_m_s",
+from studies.tile_kernel import (
+    CURRENT_ROWS,
+    METRIC_NAMES,
+    METRIC_ROW,
+    STATE_ROWS,
+    tile_kernel,
 )
+
+TILE = 32  # lanes a tile: enough for the widest vector unit, its constants within the L1 cache
 N_METRIC = len(METRIC_NAMES)
-
-
-@numba.njit(nogil=True, inline="always")
-def _nan_max(acc: float, value: float) -> float:
-    """max(|value|) as numpy's max takes it: a NaN, once seen, stays."""
-    a = abs(value)
-    if acc != acc or a != a:
-        return np.nan
-    return a if a > acc else acc
-
-
-@numba.njit(nogil=True)
-def _fly(step, k_law, k_plant, k_diag, ref, noise, current, x0, dt, metrics, x_final, log,
-         x_log, f_log, xi_log, err_log, sat_log):
-    """One scenario: the law, the plant, the current and the metrics, step by step.
-    current = (V_x, V_y, Gauss-Markov on, a, b, sigma); noise: its standard normals."""
-    steps = ref.shape[0]
-    x = x0
-    vx0, vy0, gm, a, b, sigma = current
-    w1 = sigma * noise[0, 0] if gm else 0.0
-    w2 = sigma * noise[0, 1] if gm else 0.0
-    E = (0.0, 0.0)
-    last_band = -1.0
-    last_wide = -1.0
-    err = 0.0
-    max_u = 0.0
-    max_r = 0.0
-    n_sat = 0.0
-    sK1 = 0.0
-    sK2 = 0.0
-    sK3 = 0.0
-    sK = 0.0
-    sK1n = 0.0
-    sK2n = 0.0
-    max_dz2 = 0.0
-    vh = (0.0, 0.0)
-    for k in range(steps):
-        r = (ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], ref[k, 4], ref[k, 5])
-        out = step(x[0], x[1], x[2], x[3], x[4], x[5], r, E, k_law, dt)
-        E = out.E_next
-        vh = out.current_estimate
-        d = _DIAGNOSTICS(x[2], x[3], x[4], x[5], k_diag)
-        sK1 += d.K_J[0]
-        sK2 += d.K_J[1]
-        sK3 += d.K_J[2]
-        sK += d.K_total_J
-        sK1n += d.K_ned_J[0]
-        sK2n += d.K_ned_J[1]
-        max_dz2 = _nan_max(max_dz2, d.delta_zeta2_m_s)
-        max_u = _nan_max(max_u, out.f[0])
-        max_r = _nan_max(max_r, out.f[1])
-        if out.saturated:
-            n_sat += 1.0
-        err = math.hypot(out.errors[0], out.errors[1])
-        if not (err <= SETTLE_BAND):
-            last_band = k
-        if not (err <= WIDE_BAND):
-            last_wide = k
-        if log:
-            for j in range(6):
-                x_log[k, j] = x[j]
-            f_log[k, 0] = out.f[0]
-            f_log[k, 1] = out.f[1]
-            for j in range(4):
-                xi_log[k, j] = out.xi[j]
-                err_log[k, j] = out.errors[j]
-            sat_log[k] = out.saturated
-        x = _PLANT_STEP(_DERIVATIVE, k * dt, x, dt, out.f[0], out.f[1], vx0 + w1, vy0 + w2,
-                        k_plant)
-        if gm and k + 1 < steps:  # CurrentField.advance: the scenario's next two normals
-            w1 = _GM_NEXT(w1, a, b, noise[k + 1, 0])
-            w2 = _GM_NEXT(w2, a, b, noise[k + 1, 1])
-    values = (last_band, last_wide, err, max_u, max_r, n_sat, sK1, sK2, sK3, sK, sK1n, sK2n,
-              max_dz2, vh[0], vh[1])
-    for j in range(N_METRIC):
-        metrics[j] = values[j]
-    for j in range(6):
-        x_final[j] = x[j]
 
 
 # ---------------------------------------------------------------- the public batch API
@@ -264,31 +176,79 @@ def _prepare(sc: Scenario, steps: int, dt_s: float,
                      current, x0)
 
 
-def _empty_logs() -> tuple[np.ndarray, ...]:
-    return (np.empty((0, 6)), np.empty((0, 2)), np.empty((0, 4)), np.empty((0, 4)),
-            np.empty(0, dtype=np.bool_))
+def _tiles(scenarios: Sequence[Scenario], steps_of: np.ndarray) -> list[list[int]]:
+    """The scenarios' indices in tiles of at most TILE that share a law, a mission and a
+    duration (so one compiled loop and one reference table serve a tile)."""
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for i, sc in enumerate(scenarios):
+        groups.setdefault((sc.law, sc.trajectory, sc.speed_scale, int(steps_of[i])),
+                          []).append(i)
+    return [g[j:j + TILE] for g in groups.values() for j in range(0, len(g), TILE)]
 
 
-def _run_part(scenarios: Sequence[Scenario], part: np.ndarray, steps_of: np.ndarray,
-              dt_s: float, controllers: dict[tuple[object, ...], TrackingController],
-              m: np.ndarray, x_final: np.ndarray, logs: BatchLogs | None) -> tuple[float, float]:
-    """The scenarios of `part`, one after another (in one thread); (setup, loop) seconds."""
-    setup = loop = 0.0
-    for i in part:
-        ts = time.perf_counter()
-        sc, steps = scenarios[i], int(steps_of[i])
-        p = _prepare(sc, steps, dt_s, controllers)
-        bufs = _empty_logs() if logs is None else (
-            logs.x[i, :steps], logs.f[i, :steps], logs.xi[i, :steps], logs.errors[i, :steps],
-            logs.saturated[i, :steps])
-        if logs is not None:
-            logs.ref_p[i, :steps] = p.ref[:, 0:2]
-        tl = time.perf_counter()
-        _fly(_STEP[sc.law], p.controller.consts, p.plant, p.controller.diag_consts, p.ref,
-             p.noise, p.current, p.x0, dt_s, m[i], x_final[i], logs is not None, *bufs)
-        setup += tl - ts
-        loop += time.perf_counter() - tl
-    return setup, loop
+def _lane_state(prepared: Sequence[_Prepared]) -> np.ndarray:
+    """The lanes' state rows at the start (studies.tile_kernel): x0, E = 0, the current's
+    Gauss-Markov start (sigma times the scenario's first two normals), metrics from nothing."""
+    S = np.zeros((STATE_ROWS, TILE))
+    for i, p in enumerate(prepared):
+        S[0:6, i] = p.x0
+        gm, sigma = p.current[2], p.current[5]
+        if gm:
+            S[8:10, i] = sigma * p.noise[0]
+    S[METRIC_ROW:METRIC_ROW + 2] = -1.0  # the last step outside each band: none yet
+    return S.ravel()
+
+
+def _currents(prepared: Sequence[_Prepared]) -> np.ndarray:
+    rows = np.zeros((CURRENT_ROWS, TILE))
+    for i, p in enumerate(prepared):
+        vx, vy, gm, a, b, _ = p.current
+        rows[:, i] = (vx, vy, 1.0 if gm else 0.0, a, b)
+    return rows.ravel()
+
+
+def _noise(prepared: Sequence[_Prepared], steps: int) -> np.ndarray:
+    """[step, 2, lane]: each Gauss-Markov lane's normals; one zero row when there are none."""
+    if not any(p.current[2] for p in prepared):
+        return np.zeros((1, 2, TILE))
+    out = np.zeros((steps, 2, TILE))
+    for i, p in enumerate(prepared):
+        if p.current[2]:
+            out[:, :, i] = p.noise
+    return out
+
+
+def _fly_tile(scenarios: Sequence[Scenario], tile: list[int], steps: int, dt_s: float,
+              controllers: dict[tuple[object, ...], TrackingController], m: np.ndarray,
+              x_final: np.ndarray, logs: BatchLogs | None) -> tuple[float, float]:
+    """One tile, in one thread; (setup, loop) seconds."""
+    ts = time.perf_counter()
+    prepared = [_prepare(scenarios[i], steps, dt_s, controllers) for i in tile]
+    first = prepared[0]
+    kernel = tile_kernel(scenarios[tile[0]].law, (first.controller.consts, first.plant,
+                                                  first.controller.diag_consts), TILE,
+                         logs is not None)
+    n = len(tile)
+    S = _lane_state(prepared)
+    bufs = ((np.zeros((0, 0, 6)), np.zeros((0, 0, 2)), np.zeros((0, 0, 4)),
+             np.zeros((0, 0, 4)), np.zeros((0, 0), dtype=np.bool_)) if logs is None else
+            (np.empty((n, steps, 6)), np.empty((n, steps, 2)), np.empty((n, steps, 4)),
+             np.empty((n, steps, 4)), np.empty((n, steps), dtype=np.bool_)))
+    tl = time.perf_counter()
+    kernel(n, S, pack([p.controller.consts for p in prepared], TILE),
+           pack([p.plant for p in prepared], TILE),
+           pack([p.controller.diag_consts for p in prepared], TILE), _currents(prepared),
+           first.ref, _noise(prepared, steps), dt_s, steps, *bufs)
+    te = time.perf_counter()
+    lanes = S.reshape(STATE_ROWS, TILE)[:, :n]
+    m[tile] = lanes[METRIC_ROW:METRIC_ROW + N_METRIC].T
+    x_final[tile] = lanes[0:6].T
+    if logs is not None:
+        for j, i in enumerate(tile):
+            logs.x[i, :steps], logs.f[i, :steps], logs.xi[i, :steps] = (b[j] for b in bufs[:3])
+            logs.errors[i, :steps], logs.saturated[i, :steps] = bufs[3][j], bufs[4][j]
+            logs.ref_p[i, :steps] = first.ref[:, 0:2]
+    return tl - ts + time.perf_counter() - te, te - tl
 
 
 def default_workers() -> int:
@@ -299,7 +259,7 @@ def default_workers() -> int:
 def simulate_batch(scenarios: Sequence[Scenario], dt_s: float = DT_S, *, log: bool = False,
                    workers: int | None = None) -> BatchResult:
     """Every scenario on the compiled batch path; results in the order given. `workers`
-    threads (default: every core this process may use) each fly a share of the scenarios."""
+    threads (default: every core this process may use) each fly a share of the tiles."""
     if not scenarios:
         raise ValueError("simulate_batch: no scenarios")
     workers = default_workers() if workers is None else workers
@@ -316,14 +276,16 @@ def simulate_batch(scenarios: Sequence[Scenario], dt_s: float = DT_S, *, log: bo
                          np.full((n, s, 4), np.nan), np.full((n, s, 4), np.nan),
                          np.zeros((n, s), dtype=bool), np.full((n, s, 2), np.nan))
     controllers = _controllers(scenarios)
-    parts = np.array_split(np.arange(n), min(workers, n))
-    if len(parts) == 1:
-        times = [_run_part(scenarios, parts[0], steps_of, dt_s, controllers, m, x_final, logs)]
+    tiles = _tiles(scenarios, steps_of)
+
+    def fly(tile: list[int]) -> tuple[float, float]:
+        return _fly_tile(scenarios, tile, int(steps_of[tile[0]]), dt_s, controllers, m,
+                         x_final, logs)
+
+    if workers == 1 or len(tiles) == 1:
+        times = [fly(tile) for tile in tiles]
     else:
-        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-            times = list(pool.map(lambda p: _run_part(scenarios, p, steps_of, dt_s, controllers,
-                                                      m, x_final, logs), parts))
-    setup = sum(t[0] for t in times)
-    loop = sum(t[1] for t in times)
-    return BatchResult(_finish(m, steps_of, dt_s), x_final, steps_of, logs, setup_s=setup,
-                       loop_s=loop)
+        with ThreadPoolExecutor(max_workers=min(workers, len(tiles))) as pool:
+            times = list(pool.map(fly, tiles))
+    return BatchResult(_finish(m, steps_of, dt_s), x_final, steps_of, logs,
+                       setup_s=sum(t[0] for t in times), loop_s=sum(t[1] for t in times))

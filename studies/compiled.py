@@ -1,6 +1,9 @@
 """The batch path's compiler: a plain-float function of the laws, the plant or the current, and
 every plain function it calls, compiled with numba from the very source the processes run as
 Python. Nothing is written twice for speed: `compiled(autopilot.laws.qv.step)` is that step.
+Each is compiled to be inlined where it is called (so that the batch path's loop over the
+scenarios of a tile holds the whole step, and vectorises), with numpy's error model (a division
+by zero gives inf or NaN instead of raising: no branch to an exception in the loop).
 
 A function's callees are found by name in its module's globals (the laws and the plant call
 their helpers by the names they import), and the compiled copy is bound to compiled callees, so
@@ -38,6 +41,6 @@ def compiled(fn: Callable[..., Any]) -> Any:
     twin.__qualname__ = fn.__qualname__
     twin.__module__ = fn.__module__
     twin.__doc__ = fn.__doc__
-    dispatcher = numba.njit(nogil=True)(twin)
+    dispatcher = numba.njit(nogil=True, inline="always", error_model="numpy")(twin)
     _COMPILED[fn] = dispatcher
     return dispatcher

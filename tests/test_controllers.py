@@ -34,8 +34,14 @@ def test_qv_equals_cl_without_the_eq42_factor(vehicle: str, trajectory: str) -> 
     cl = run(vehicle, "cl", trajectory, gains=gains)
     assert qv.saturated.any()  # the comparison covers the saturated start too
     np.testing.assert_allclose(qv.x, cl.x, rtol=0, atol=1e-9 * max(1.0, np.abs(qv.x).max()))
-    # forces come from differences of larger terms: rounding shows at ~1e-8 of the peak force
-    np.testing.assert_allclose(qv.f, cl.f, rtol=0, atol=1e-7 * np.abs(qv.f).max())
+    # forces come from differences of larger terms: rounding shows at ~1e-8 of the peak force.
+    # CyberShip II on the line is saturated throughout, and there the loop amplifies a rounding
+    # difference about tenfold every 400 steps (measured: 1e-14 N at step 400, 3e-6 N at step
+    # 4000), so the two laws' forces are compared over the first 3000 steps (90 s), where that
+    # growth is still below 1e-8 of the peak, and the states over the whole run
+    horizon = 3000
+    np.testing.assert_allclose(qv.f[:horizon], cl.f[:horizon], rtol=0,
+                               atol=1e-7 * np.abs(qv.f).max())
 
 
 def test_eq42_factor_is_the_only_difference() -> None:

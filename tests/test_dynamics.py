@@ -60,8 +60,9 @@ def integrate(stepper, v: Vehicle, f_in: np.ndarray, current: np.ndarray, x0: np
     p = plant_constants(v)
     out = [tuple(float(a) for a in x0)]
     for k in range(n_steps):
-        out.append(stepper(derivative, k * dt, out[-1], dt, float(f_in[0]), float(f_in[1]),
-                           float(current[0]), float(current[1]), p))
+        out.append(stepper(derivative, k * dt, out[-1], dt, (float(f_in[0]), float(f_in[1]),
+                                                             float(current[0]),
+                                                             float(current[1])), p))
     return np.array(out)
 
 
@@ -195,11 +196,11 @@ def test_the_derivative_and_steps_are_the_matrix_equations_and_tableaus(name: st
         f = rng.normal(size=2) * vehicle.limits
         v = rng.normal(size=2) * 0.2
         want = matrix_dynamics(vehicle, x, f, v)
-        got = derivative(0.0, tuple(x), f[0], f[1], v[0], v[1], p)
+        got = derivative(0.0, tuple(x), (f[0], f[1], v[0], v[1]), p)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
         for integrator, step in STEPPERS.items():
             tableau = tableau_step(*TABLEAUS[integrator],
                                    lambda t, xx, f=f, v=v: matrix_dynamics(vehicle, xx, f, v),
                                    0.0, x, 0.03)
-            floats = step(derivative, 0.0, tuple(x), 0.03, f[0], f[1], v[0], v[1], p)
+            floats = step(derivative, 0.0, tuple(x), 0.03, (f[0], f[1], v[0], v[1]), p)
             np.testing.assert_allclose(floats, tableau, rtol=1e-12, atol=1e-12)

@@ -10,7 +10,6 @@ Y(u) = -Y1 u - Y2. Frames: NED; body FRD. `step` is plain floats (numba compiles
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -25,6 +24,7 @@ from autopilot.laws.loop import (
     outer_loop,
 )
 from autopilot.laws.settings import ControllerConfig, Gains
+from wire.trig import cos_sin
 from wire.vehicle import Vehicle
 
 PAPER_GAINS = Gains.uniform(50.0, 5.0, 0.5)  # the seed's eq. (51), Paliotta et al.'s own
@@ -113,7 +113,7 @@ def constants(cfg: ControllerConfig, model: Vehicle) -> CLConsts:
 def step(x_m: float, y_m: float, psi: float, u: float, v_O: float, r: float, ref: RefFloats,
          E: tuple[float, float], k: CLConsts, dt_s: float) -> StepFloats:
     """One control step, eqs. (10)-(15): state (x, y, psi, u_r, v_r, r) at O in, force out."""
-    c, s = math.cos(psi), math.sin(psi)
+    c, s = cos_sin(psi)
     v = v_O + k.x_p * r  # sway velocity of the pivot point
     l_p = k.l_p
     lateral = v + l_p * r

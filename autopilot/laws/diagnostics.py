@@ -10,8 +10,9 @@ Written for numba as well as Python (the batch path compiles this very function)
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
+
+from wire.trig import cos_sin
 
 
 class DiagConsts(NamedTuple):
@@ -36,7 +37,7 @@ def diagnostics(psi_rad: float, u: float, v: float, r: float, k: DiagConsts) -> 
     K1 = 0.5 * k.N1 * u * u
     K2 = 0.5 * k.N2 * z2 * z2
     K3 = 0.5 * k.N3 * r * r
-    c, s = math.cos(psi_rad), math.sin(psi_rad)
+    c, s = cos_sin(psi_rad)
     north = c * u - s * v
     east = s * u + c * v
     return DiagFloats((u, z2, r), (K1, K2, K3), K1 + K2 + K3, z2 - v,

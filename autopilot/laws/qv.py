@@ -13,7 +13,6 @@ pivot point whose sway velocity is zeta2. `step` is plain floats (numba compiles
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -28,6 +27,7 @@ from autopilot.laws.loop import (
     outer_loop,
 )
 from autopilot.laws.settings import ControllerConfig, Gains
+from wire.trig import cos_sin
 from wire.vehicle import Vehicle
 
 PAPER_GAINS = Gains.uniform(4.0, 1.0, 0.25)  # the seed's eq. (50)
@@ -101,7 +101,7 @@ def constants(cfg: ControllerConfig, model: Vehicle) -> QVConsts:
 def step(x_m: float, y_m: float, psi: float, u: float, v: float, r: float, ref: RefFloats,
          E: tuple[float, float], k: QVConsts, dt_s: float) -> StepFloats:
     """One control step, eqs. (24)-(43): state (x, y, psi, u_r, v_r, r) at O in, force out."""
-    c, s = math.cos(psi), math.sin(psi)
+    c, s = cos_sin(psi)
     z1, z2, z3 = u, v - k.Y23 * r, r  # zeta = Y^-1 nu_r
     L = k.L
     v_r = z2 + k.Y23 * z3
