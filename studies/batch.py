@@ -35,7 +35,7 @@ from autopilot.controller import TrackingController
 from autopilot.laws import law_named
 from sitl.current import CurrentField, gauss_markov_coefficients
 from sitl.dynamics import PlantConsts, plant_constants
-from studies.lanes import pack
+from studies.lanes import Memo, pack
 from studies.scenarios import DT_S, Scenario, build_controller, scaled_reference, vehicle_file
 from studies.tile_kernel import (
     CURRENT_ROWS,
@@ -152,7 +152,7 @@ def _controllers(scenarios: Sequence[Scenario]) -> dict[tuple[object, ...], Trac
     for sc in scenarios:
         key = _controller_key(sc)
         if key not in out:
-            law_named(sc.law)  # every registered law has its compiled step in _STEP
+            law_named(sc.law)  # every registered law compiles (studies.tile_kernel)
             out[key] = build_controller(sc)
     return out
 
@@ -220,8 +220,10 @@ def _noise(prepared: Sequence[_Prepared], steps: int) -> np.ndarray:
 
 def _fly_tile(scenarios: Sequence[Scenario], tile: list[int], steps: int, dt_s: float,
               controllers: dict[tuple[object, ...], TrackingController], m: np.ndarray,
-              x_final: np.ndarray, logs: BatchLogs | None) -> tuple[float, float]:
-    """One tile, in one thread; (setup, loop) seconds."""
+              x_final: np.ndarray, logs: BatchLogs | None,
+              memo: Memo) -> tuple[float, float]:
+    """One tile, in one thread; (setup, loop) seconds. `memo`: the constants' floats, by tuple
+    (the controllers and plants are shared by many scenarios, and live for the batch)."""
     ts = time.perf_counter()
     prepared = [_prepare(scenarios[i], steps, dt_s, controllers) for i in tile]
     first = prepared[0]
@@ -235,9 +237,9 @@ def _fly_tile(scenarios: Sequence[Scenario], tile: list[int], steps: int, dt_s: 
             (np.empty((n, steps, 6)), np.empty((n, steps, 2)), np.empty((n, steps, 4)),
              np.empty((n, steps, 4)), np.empty((n, steps), dtype=np.bool_)))
     tl = time.perf_counter()
-    kernel(n, S, pack([p.controller.consts for p in prepared], TILE),
-           pack([p.plant for p in prepared], TILE),
-           pack([p.controller.diag_consts for p in prepared], TILE), _currents(prepared),
+    kernel(n, S, pack([p.controller.consts for p in prepared], TILE, memo),
+           pack([p.plant for p in prepared], TILE, memo),
+           pack([p.controller.diag_consts for p in prepared], TILE, memo), _currents(prepared),
            first.ref, _noise(prepared, steps), dt_s, steps, *bufs)
     te = time.perf_counter()
     lanes = S.reshape(STATE_ROWS, TILE)[:, :n]
@@ -277,10 +279,11 @@ def simulate_batch(scenarios: Sequence[Scenario], dt_s: float = DT_S, *, log: bo
                          np.zeros((n, s), dtype=bool), np.full((n, s, 2), np.nan))
     controllers = _controllers(scenarios)
     tiles = _tiles(scenarios, steps_of)
+    memo: Memo = {}
 
     def fly(tile: list[int]) -> tuple[float, float]:
         return _fly_tile(scenarios, tile, int(steps_of[tile[0]]), dt_s, controllers, m,
-                         x_final, logs)
+                         x_final, logs, memo)
 
     if workers == 1 or len(tiles) == 1:
         times = [fly(tile) for tile in tiles]

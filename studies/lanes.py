@@ -28,11 +28,22 @@ def flat(value: Any) -> list[float]:
     return [float(value)]
 
 
-def pack(values: Sequence[NamedTuple], width: int) -> np.ndarray:
-    """Lanes 0 .. len(values) - 1 of a (fields x width) layout, flattened; other lanes 0."""
+Memo = dict[int, tuple[NamedTuple, list[float]]]
+
+
+def pack(values: Sequence[NamedTuple], width: int, memo: Memo | None = None) -> np.ndarray:
+    """Lanes 0 .. len(values) - 1 of a (fields x width) layout, flattened; other lanes 0.
+    `memo` keeps each tuple's floats by its id, for tuples shared by many lanes (and the tuple
+    itself, so that its id is not reused while the memo lives)."""
     if not 0 < len(values) <= width:
         raise ValueError(f"pack: {len(values)} tuples for {width} lanes")
-    columns = np.array([flat(v) for v in values], dtype=float)
+    memo = {} if memo is None else memo
+    rows = []
+    for v in values:
+        if id(v) not in memo:
+            memo[id(v)] = (v, flat(v))
+        rows.append(memo[id(v)][1])
+    columns = np.array(rows, dtype=float)
     out = np.zeros((columns.shape[1], width))
     out[:, :len(values)] = columns.T
     return out.ravel()
