@@ -7,6 +7,12 @@ current, start poses scattered by 1 m. A vehicle-step is one control step and on
 of one scenario. Each size is run `--repeats` times (100,000 once); the best, the worst and the
 setup share are printed and written to runs/bench/batch.json with the machine, the versions and
 the command. Another Gauss-Markov line shows the cost of drawing each scenario's own noise.
+Where gcc is present, a last line sets the batch path beside the C reference of its kernel
+(benchmarks/c_reference: plain scalar C, and C in tiles the compiler vectorises, both equal to
+the batch path bit for bit) on `--c-scenarios` QV ROPOS scenarios (constant currents, gains and
+anti-windup varied), one core, the three interleaved, with the ratio numba / C tiled (issue 12's
+target: at least 0.8); its figures go to the JSON record as "c_reference". Without gcc that line
+is skipped.
 Figures depend on the machine and on what else runs on it: quote them with both.
 """
 
@@ -26,6 +32,9 @@ import numpy as np
 from sitl.current import GaussMarkovParams
 from studies.batch import default_workers, simulate_batch
 from studies.scenarios import Scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from c_reference.run import measure as measure_c
 
 
 def scenarios(n: int, gauss_markov: bool = False) -> list[Scenario]:
@@ -66,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--workers", type=int, default=default_workers(),
                    help="threads for the all-cores line (default: every core)")
+    p.add_argument("--c-scenarios", type=int, default=1024,
+                   help="scenarios of the numba-vs-C line (0: no such line)")
     p.add_argument("--out", type=Path, default=Path("runs/bench/batch.json"))
     args = p.parse_args(argv)
     t0 = time.perf_counter()
@@ -93,6 +104,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.sizes[0]:7d} scenarios on {args.workers} threads: "
           f"{wide['best_vehicle_steps_per_s'] / 1e6:6.2f} M vehicle-steps/s best, "
           f"{wide['best_vehicle_steps_per_s'] / one:.2f} x one thread", flush=True)
+    c_ref = measure_c(args.c_scenarios, args.repeats) if args.c_scenarios > 0 else {
+        "skipped": "--c-scenarios 0"}
+    if "skipped" in c_ref:
+        print(f"C reference: skipped ({c_ref['skipped']})", file=sys.stderr)
+    else:
+        same = ", ".join(f"{name[2:]} {'yes' if c_ref[name]['bitwise_equal'] else 'NO'}"
+                         for name in ("c_scalar", "c_tiled"))
+        print(f"{args.c_scenarios:7d} QV ROPOS scenarios, one core, M vehicle-steps/s: numba "
+              f"{c_ref['numba']['best_vehicle_steps_per_s'] / 1e6:.2f} | C scalar "
+              f"{c_ref['c_scalar']['best_vehicle_steps_per_s'] / 1e6:.2f} | C tiled "
+              f"{c_ref['c_tiled']['best_vehicle_steps_per_s'] / 1e6:.2f} "
+              f"({c_ref['vector_width']['strict']}-wide, tiles of {c_ref['tile']}); numba / C "
+              f"tiled {c_ref['numba_over_c_tiled']:.2f} (target 0.8; its loop only "
+              f"{c_ref['numba_loop_over_c_tiled']:.2f}); bitwise equal to the batch path: "
+              f"{same}", flush=True)
     record = {
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
         "machine": {"platform": platform.platform(), "machine": platform.machine(),
@@ -100,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                     "load_average_at_start": load},
         "python": platform.python_version(), "numpy": np.__version__,
         "numba": numba.__version__, "first_call_s": first_call_s, "cases": cases,
+        "c_reference": c_ref,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")

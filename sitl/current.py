@@ -40,6 +40,14 @@ def gauss_markov_next(w: float, a: float, b: float, noise: float) -> float:
     return a * w + b * noise
 
 
+def current_mean(mean_ned_m_s: tuple[float, float] | np.ndarray) -> np.ndarray:
+    """The mean current [V_x, V_y] m/s as an array, refused unless two finite numbers."""
+    mean = np.array(mean_ned_m_s, dtype=float)
+    if mean.shape != (2,) or not np.all(np.isfinite(mean)):
+        raise ValueError(f"current must be two finite numbers (V_x, V_y), got {mean_ned_m_s}")
+    return mean
+
+
 class CurrentField:
     """The current the plant sees: mean plus optional Gauss-Markov part, owning its seeded RNG."""
 
@@ -49,9 +57,7 @@ class CurrentField:
         gauss_markov: GaussMarkovParams | None = None,
         seed: int = 0,
     ) -> None:
-        self.mean_ned_m_s = np.array(mean_ned_m_s, dtype=float)
-        if self.mean_ned_m_s.shape != (2,) or not np.all(np.isfinite(self.mean_ned_m_s)):
-            raise ValueError(f"current must be two finite numbers (V_x, V_y), got {mean_ned_m_s}")
+        self.mean_ned_m_s = current_mean(mean_ned_m_s)
         self.gauss_markov = gauss_markov
         self.reset(seed)
 

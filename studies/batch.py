@@ -33,7 +33,7 @@ import numpy as np
 from analysis.trajectories import PAPER_TRAJECTORIES
 from autopilot.controller import TrackingController
 from autopilot.laws import law_named
-from sitl.current import CurrentField, gauss_markov_coefficients
+from sitl.current import current_mean, gauss_markov_coefficients
 from sitl.dynamics import PlantConsts, plant_constants
 from studies.lanes import Memo, pack
 from studies.scenarios import DT_S, Scenario, build_controller, scaled_reference, vehicle_file
@@ -159,8 +159,7 @@ def _controllers(scenarios: Sequence[Scenario]) -> dict[tuple[object, ...], Trac
 
 def _prepare(sc: Scenario, steps: int, dt_s: float,
              controllers: dict[tuple[object, ...], TrackingController]) -> _Prepared:
-    CurrentField(sc.current_ned_m_s, sc.gauss_markov, sc.seed)  # its checks
-    vx, vy = float(sc.current_ned_m_s[0]), float(sc.current_ned_m_s[1])
+    vx, vy = (float(v) for v in current_mean(sc.current_ned_m_s))  # CurrentField's check
     if sc.gauss_markov is None:
         current = (vx, vy, False, 0.0, 0.0, 0.0)
         noise = np.zeros((0, 2))
