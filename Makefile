@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo lint paper bench bench-batch clean
+.PHONY: venv test demo lint paper bench bench-batch soak clean
 
 venv: $(STAMP)
 
@@ -36,6 +36,9 @@ bench: venv
 
 bench-batch: venv
 	$(PY) benchmarks/batch.py
+
+soak: venv
+	$(PY) benchmarks/soak.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
