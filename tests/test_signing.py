@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import os
 import socket
+import threading
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -35,22 +36,18 @@ GCS, VEHICLE = (255, 190), (1, 1)
 
 
 class FakeClock:
-    """A wall clock and a monotonic clock that move only when told."""
+    """A wall clock that moves only when told."""
 
     def __init__(self, unix_s: float) -> None:
         self.unix_s = unix_s
-        self.mono_s = 0.0
 
     def unix(self) -> float:
         return self.unix_s
 
-    def mono(self) -> float:
-        return self.mono_s
-
 
 def signing(key: bytes = KEY, unix_s: float = EPOCH + 1000.0, **kwargs) -> Signing:
     clock = FakeClock(unix_s)
-    return Signing(key, now_unix_s=clock.unix, monotonic=clock.mono, **kwargs)
+    return Signing(key, now_unix_s=clock.unix, **kwargs)
 
 
 def param_set(value: float = 5.0) -> mavlink.MAVLink_message:
@@ -193,15 +190,17 @@ def test_unsigned_frames_that_change_state_are_refused_and_counted() -> None:
     assert vehicle.signer.last_failure is Verdict.UNSIGNED
 
 
-def test_heartbeat_and_radio_status_are_taken_unsigned_but_not_as_signed() -> None:
+def test_heartbeat_and_radio_status_unsigned_are_dropped_without_counting_a_refusal() -> None:
+    """No state from a frame without a valid signature, HEARTBEAT included: they go to no one;
+    a radio's RADIO_STATUS or a keyless peer's HEARTBEAT is counted apart, not refused."""
     vehicle = Codec(*VEHICLE, signing=signing())
     radio = mavlink.MAVLink_radio_status_message(200, 190, 90, 80, 70, 0, 0)
     got = [*vehicle.decode_datagram(Codec(*GCS).encode(heartbeat())),
            *vehicle.decode_datagram(Codec(*GCS).encode(radio)),
            *vehicle.decode_datagram(Codec(*GCS, signing=signing(OTHER_KEY)).encode(heartbeat()))]
-    assert [m.get_type() for m in got] == ["HEARTBEAT", "RADIO_STATUS", "HEARTBEAT"]
-    assert not any(m.get_signed() for m in got)
-    assert vehicle.stats.signing == SigningCounters(unsigned_accepted=3)
+    assert got == []
+    assert vehicle.stats.signing == SigningCounters(unsigned_ignored=3)
+    assert vehicle.stats.signing.refused == 0 and vehicle.stats.messages_decoded == 0
 
 
 def test_a_frame_signed_with_another_key_is_refused() -> None:
@@ -308,33 +307,85 @@ def test_a_garbled_timestamp_file_is_refused_naming_it(tmp_path) -> None:
 def test_timestamps_persist_across_a_restart_even_with_the_clock_set_back(tmp_path) -> None:
     store = TimestampFile(tmp_path / "key.timestamp")
     clock = FakeClock(EPOCH + 1000.0)
-    first_run = Signing(KEY, store=store, now_unix_s=clock.unix, monotonic=clock.mono)
+    first_run = Signing(KEY, store=store, now_unix_s=clock.unix)
     codec = Codec(*VEHICLE, signing=first_run)
     last = max(int.from_bytes(codec.encode(heartbeat())[-12:-6], "little") for _ in range(5))
     first_run.close()
     assert int(store.path.read_text()) == last
 
     clock.unix_s -= 3600.0  # restarted an hour "earlier"
-    second_run = Signing(KEY, store=store, now_unix_s=clock.unix, monotonic=clock.mono)
+    second_run = Signing(KEY, store=store, now_unix_s=clock.unix)
     frame = Codec(*VEHICLE, signing=second_run).encode(heartbeat())
     assert int.from_bytes(frame[-12:-6], "little") == last + 1
 
 
-def test_the_timestamp_is_saved_at_start_and_every_save_interval_while_sending(tmp_path) -> None:
-    store = TimestampFile(tmp_path / "key.timestamp")
+class RecordingStore(TimestampFile):
+    """A timestamp file that notes which thread saves, and lets a test wait for a save."""
+
+    def __init__(self, path) -> None:
+        super().__init__(path)
+        self.saved_by: list[int] = []
+        self.saved = threading.Event()
+
+    def save(self, timestamp: int) -> int:
+        value = super().save(timestamp)
+        self.saved_by.append(threading.get_ident())
+        self.saved.set()
+        return value
+
+
+def test_no_frame_sent_waits_on_the_timestamp_file(tmp_path) -> None:
+    """The file is written at start, then by the saver's thread only: sending frames, however
+    many and however late, never touches it (its lock and fsync would stall the lockstep)."""
+    store = RecordingStore(tmp_path / "key.timestamp")
     clock = FakeClock(EPOCH + 1000.0)
-    s = Signing(KEY, store=store, now_unix_s=clock.unix, monotonic=clock.mono,
-                save_interval_s=10.0)
-    assert int(store.path.read_text()) == 1000 * 100_000  # at start
+    s = Signing(KEY, store=store, now_unix_s=clock.unix, save_interval_s=3600.0)
+    assert int(store.path.read_text()) == 1000 * 100_000  # at start, from this thread
     codec = Codec(*VEHICLE, signing=s)
-    clock.unix_s += 5.0
-    clock.mono_s += 5.0
-    codec.encode(heartbeat())
-    assert int(store.path.read_text()) == 1000 * 100_000  # not yet due
-    clock.unix_s += 5.0
-    clock.mono_s += 5.0
-    frame = codec.encode(heartbeat())
+    for _ in range(100):
+        clock.unix_s += 60.0  # an hour and more of sending, past any save interval
+        frame = codec.encode(heartbeat())
+    assert store.saved_by == [threading.get_ident()]  # only the save at start
+    s.close()
     assert int(store.path.read_text()) == int.from_bytes(frame[-12:-6], "little")
+
+
+def test_the_saver_thread_saves_every_interval(tmp_path) -> None:
+    store = RecordingStore(tmp_path / "key.timestamp")
+    s = Signing(KEY, store=store, save_interval_s=0.01)
+    store.saved.clear()
+    frame = Codec(*VEHICLE, signing=s).encode(heartbeat())
+    assert store.saved.wait(60.0), "the saver never saved"
+    assert store.saved_by[-1] != threading.get_ident()
+    assert int(store.path.read_text()) >= int.from_bytes(frame[-12:-6], "little")
+    s.close()
+
+
+def test_a_failed_save_is_told_and_keeps_the_last_good_file(tmp_path) -> None:
+    """Another process sharing the key garbles the file: the save refuses to overwrite what it
+    cannot read, says so (once per save), and the next save tries again."""
+    told: list[str] = []
+    store = TimestampFile(tmp_path / "key.timestamp")
+    s = Signing(KEY, store=store, background=False, on_save_failed=told.append)
+    Codec(*VEHICLE, signing=s).encode(heartbeat())
+    store.path.write_text("garbled by someone else\n")
+    assert s.save() is False
+    assert store.path.read_text() == "garbled by someone else\n"
+    assert len(told) == 1 and "not a timestamp" in told[0] and str(store.path) in told[0]
+    assert s.saver is not None and s.saver.failures == 1
+    store.path.unlink()  # put right: the next save writes again
+    assert s.save() is True and store.load() == s.clock.last
+
+
+def test_a_save_that_cannot_open_the_file_is_told_not_raised(tmp_path) -> None:
+    path = tmp_path / "key.timestamp"
+    told: list[str] = []
+    s = Signing(KEY, store=TimestampFile(path), background=False, on_save_failed=told.append)
+    Codec(*VEHICLE, signing=s).encode(heartbeat())
+    path.unlink()
+    path.mkdir()  # not a file any more: open fails (whoever runs the test, root included)
+    assert s.close() is False
+    assert len(told) == 1 and "cannot write" in told[0]
 
 
 def test_signing_from_a_key_file_keeps_its_timestamps_beside_it(tmp_path) -> None:
@@ -366,9 +417,12 @@ def test_a_signed_udpin_link_adopts_a_peer_only_on_a_signed_frame() -> None:
     sender.bind(("127.0.0.1", 0))
     try:
         plain = Codec(*GCS)
-        for _ in range(3):  # unsigned HEARTBEATs: taken, but no peer; said once
+        for _ in range(3):  # unsigned HEARTBEATs: handed to no one, no peer; said once
             sender.sendto(plain.encode(heartbeat()), link.address)
-        assert [m.get_type() for m in _receive(link, 3)] == ["HEARTBEAT"] * 3
+        deadline = time.monotonic() + 60.0
+        while link.codec.stats.signing.unsigned_ignored < 3:
+            assert time.monotonic() < deadline, "the three HEARTBEATs never arrived"
+            assert link.receive() == []
         assert link.peer is None
         assert said == [(sender.getsockname(), Verdict.UNSIGNED)]
         sender.sendto(plain.encode(param_set()), link.address)  # refused: nothing comes
@@ -388,11 +442,14 @@ def test_a_link_adopts_only_a_frame_its_adopt_rule_approves() -> None:
     sender.bind(("127.0.0.1", 0))
     try:
         sender.sendto(Codec(*VEHICLE).encode(heartbeat()), link.address)  # our own echo
-        _receive(link, 1)
+        deadline = time.monotonic() + 60.0
+        while link.dropped_datagrams < 1:  # valid, but adopts no one: handed to no one
+            assert time.monotonic() < deadline, "the echo never arrived"
+            assert link.receive() == []
         assert link.peer is None
         sender.sendto(Codec(*GCS).encode(heartbeat()), link.address)
-        _receive(link, 1)
-        assert link.peer == sender.getsockname()
+        (msg,) = _receive(link, 1)
+        assert msg.get_srcSystem() == GCS[0] and link.peer == sender.getsockname()
     finally:
         sender.close()
         link.close()

@@ -26,6 +26,7 @@ from wire.framing import decode_frame, encode_frame, split_datagram
 from wire.signing import NO_COUNTS, LinkSigner, Signing, SigningCounters
 
 __all__ = [
+    "FLOAT32_MAX",
     "Codec",
     "CodecError",
     "CodecStats",
@@ -36,6 +37,7 @@ __all__ = [
     "enum_name",
     "float32",
     "mavlink",
+    "saturated_float32",
 ]
 
 MavlinkMessage = mavlink.MAVLink_message
@@ -44,6 +46,7 @@ MavlinkMessage = mavlink.MAVLink_message
 _DROPPED = (mavlink.MAVLink_bad_data, mavlink.MAVLink_unknown)
 _BAD_PREFIX = "Bad prefix"  # pymavlink's reason for bytes skipped before a start marker
 _F32 = struct.Struct("<f")
+FLOAT32_MAX = 3.4028234663852886e38  # (2 - 2**-23) * 2**127, the largest finite float32
 
 
 @dataclass(frozen=True)
@@ -286,3 +289,15 @@ def float32(value: float) -> float:
     """``value`` as a MAVLink float field carries it (rounded to float32); ``OverflowError`` if
     it is finite but beyond float32's range."""
     return float(_F32.unpack(_F32.pack(value))[0])
+
+
+def saturated_float32(value: float) -> float:
+    """``value`` clipped into float32's finite range (NaN and +-inf as they are): what a value
+    computed in float64 becomes where a float32 field is filled, so that no message fails to
+    pack (`struct` refuses a finite value beyond FLOAT32_MAX)."""
+    value = float(value)
+    if value > FLOAT32_MAX and value != float("inf"):
+        return FLOAT32_MAX
+    if value < -FLOAT32_MAX and value != float("-inf"):
+        return -FLOAT32_MAX
+    return value

@@ -5,6 +5,13 @@
 (junk adopts no one), or, given `peer_hold_s`, the one it has until that peer has been silent so
 long (the SITL serves one autopilot at a time this way). Each datagram is parsed on its own.
 Each link owns its socket and its MAVLink codec; all three processes use it.
+
+`receive` hands on only frames that passed the link's checks: from its peer (a udpin link's
+adopted one, a udpout link's own), and, with signing on, validly signed (the codec drops the
+rest). So whatever a process does with what it receives (a failsafe's clock, a peer's state)
+follows the peer it serves, never a stranger or a frame without the key.
+The tables of senders refused and said are bounded (`wire.bounded`, SENDERS_SAID_MAX each):
+once one has had to forget a sender, new senders are counted but no longer named.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields
 
+from wire.bounded import RecentKeys
 from wire.codec import Codec, MavlinkMessage
 from wire.errors import LinkError
 from wire.signing import Verdict
@@ -25,6 +33,7 @@ COMMAND_BUFFER_BYTES = 256 * 1024  # a link that takes commands: a flood queues 
 BATCH_BYTES = 1400  # a queued datagram at most: within one Ethernet frame, never fragmented
 BATCH_DELAY_S = 0.005  # the longest a queued frame waits for others
 DEFAULT_HOST = "127.0.0.1"
+SENDERS_SAID_MAX = 64  # senders (or sender and kind) remembered as said, least recent dropped
 Address = tuple[str, int]
 
 # Linux's SO_RCVBUFFORCE (asm-generic/socket.h), which Python's socket module does not export
@@ -124,8 +133,9 @@ class UdpLink:
     that are not (and may not become) the peer. A sender is heard (and may become the peer) only
     on a frame `adopt` approves (any, by default) and, with signing on in the codec, only on a
     validly signed one; `on_signing_refused` is called once per sender and kind (unsigned, badly
-    signed, replayed) of frame that was refused, or taken unsigned (a HEARTBEAT) from a sender
-    it will not make its peer.
+    signed, replayed) of frame that was refused, or ignored unsigned (a HEARTBEAT) from a
+    sender that is not its peer. Once either table of senders said has had to forget one
+    (SENDERS_SAID_MAX), new ones are no longer named: `on_too_many` is told so, once.
     """
 
     def __init__(
@@ -140,6 +150,7 @@ class UdpLink:
         adopt: Callable[[MavlinkMessage], bool] | None = None,
         recv_buffer_bytes: int = RECV_BUFFER_BYTES,
         on_signing_refused: Callable[[Address, Verdict], None] | None = None,
+        on_too_many: Callable[[str], None] | None = None,
     ) -> None:
         self.spec = spec
         self.codec = codec
@@ -147,10 +158,12 @@ class UdpLink:
         self._now = now
         self._on_peer = on_peer
         self._on_refused = on_refused
-        self._refused: set[Address] = set()
+        self._refused: RecentKeys[Address] = RecentKeys(SENDERS_SAID_MAX)
         self._adopt = adopt
         self._on_signing_refused = on_signing_refused
-        self._signing_said: set[tuple[Address, Verdict]] = set()
+        self._signing_said: RecentKeys[tuple[Address, Verdict]] = RecentKeys(SENDERS_SAID_MAX)
+        self._on_too_many = on_too_many
+        self._too_many_said = False
         self._peer_heard_s = -float("inf")
         self._batches: dict[Address, tuple[list[bytes], int, float]] = {}  # queued frames
         self.dropped_datagrams = 0
@@ -256,14 +269,18 @@ class UdpLink:
             failures, refusals = (0, 0) if signer is None else (signer.failures, signer.refusals)
             got = self.codec.decode_datagram(data)
             adopts = bool(got) and self._adopts(got)
-            # said: a frame refused, or one taken unsigned (a HEARTBEAT) that cannot make a peer
+            # said: a frame refused, or one ignored unsigned (a HEARTBEAT) from a non-peer
             if signer is not None and signer.failures != failures and (
                     signer.refusals != refusals or not (adopts or addr == self.peer)):
                 self._signing_refused(addr, signer.last_failure)
-            if got:
-                if adopts:
-                    self._heard(addr)
-                msgs += got
+            if not got:
+                continue
+            if not (adopts or addr == self.peer):
+                self.dropped_datagrams += 1  # valid, but from a sender that is not the peer
+                continue
+            if adopts:
+                self._heard(addr)
+            msgs += got
         return msgs
 
     def _may_hear(self, addr: Address) -> bool:
@@ -273,10 +290,22 @@ class UdpLink:
             return True
         if self._clock() - self._peer_heard_s >= self.peer_hold_s:
             return True
-        if addr not in self._refused:
-            self._refused.add(addr)
-            if self._on_refused is not None:
-                self._on_refused(addr)
+        if self._newly_said(self._refused, addr) and self._on_refused is not None:
+            self._on_refused(addr)
+        return False
+
+    def _newly_said(self, table: RecentKeys, key: object) -> bool:
+        """Note `key` in `table`; True if it is to be said: new, and no sender forgotten yet."""
+        full_before = table.dropped > 0
+        if not table.add(key):
+            return False
+        if not full_before and table.dropped == 0:
+            return True
+        if not self._too_many_said:
+            self._too_many_said = True
+            if self._on_too_many is not None:
+                self._on_too_many(f"more than {SENDERS_SAID_MAX} senders refused on "
+                                  f"{self.spec.url}: further ones are counted, not named")
         return False
 
     def _adopts(self, msgs: list[MavlinkMessage]) -> bool:
@@ -286,9 +315,8 @@ class UdpLink:
                    for m in msgs)
 
     def _signing_refused(self, addr: Address, verdict: Verdict | None) -> None:
-        if verdict is None or (addr, verdict) in self._signing_said:
+        if verdict is None or not self._newly_said(self._signing_said, (addr, verdict)):
             return
-        self._signing_said.add((addr, verdict))
         if self._on_signing_refused is not None:
             self._on_signing_refused(addr, verdict)
 

@@ -6,6 +6,9 @@
 
 time_usec is the step's simulation time, array_id the step number modulo 65536, data the fields
 in order (float32, zero-padded to 58; the step number is also field 0, exact up to 2^24 steps).
+A value beyond float32's range is clipped to it where the record is made (`RecordLayout.message`),
+so a record always packs: one huge value (a far GUIDED target, a diverging integral) costs that
+field's precision, never the record or the process.
 Units are in the names. The autopilot also streams the controller model's QV constants as
 NAMED_VALUE_FLOAT (MODEL_CONSTANT_NAMES) at 1 Hz with the SITL's step (`wire.messages.DT_NAME`).
 """
@@ -16,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
-from wire.codec import decode_char_field, mavlink
+from wire.codec import decode_char_field, mavlink, saturated_float32
 
 FLOAT_ARRAY_LEN = 58  # DEBUG_FLOAT_ARRAY.data
 FLOAT_ARRAY_MSG_ID = mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY
@@ -25,6 +28,9 @@ MODEL_CONSTANT_NAMES = ("QV_N1", "QV_N2", "QV_N3", "QV_Y23", "QV_YINV")
 RX_BAD, RX_DROP, RX_SIGN = "RX_BAD", "RX_DROP", "RX_SIGN"
 """NAMED_VALUE_INT counters of the vehicle's links: datagrams with bad bytes, datagrams from
 strangers, frames refused by signing."""
+FAULT_PREFIX = "ERR_"
+"""NAMED_VALUE_INT ERR_<kind>: the faults the vehicle contained, per kind (`wire.faults.KINDS`),
+streamed once a kind has counted one."""
 
 
 @dataclass(frozen=True)
@@ -51,11 +57,11 @@ class RecordLayout:
         if isinstance(values, Mapping):
             data = [0.0] * FLOAT_ARRAY_LEN
             for name, value in values.items():
-                data[self.index[name]] = float(value)
+                data[self.index[name]] = saturated_float32(value)
         else:
             if len(values) != len(self.fields):
                 raise ValueError(f"{self.name}: {len(values)} values for {len(self.fields)} fields")
-            data = [float(v) for v in values] + [0.0] * (FLOAT_ARRAY_LEN - len(values))
+            data = [saturated_float32(v) for v in values] + [0.0] * (FLOAT_ARRAY_LEN - len(values))
         step = round(data[0])
         return mavlink.MAVLink_debug_float_array_message(
             time_usec, self.name.encode(), step % 65536, data

@@ -8,16 +8,18 @@ characters that only its owner may read (`load_key`).
 
 Outgoing: every frame is signed; its timestamp is the larger of the clock and the last one
 used + 1, so it never goes backwards, not even across a restart: the last timestamp is kept in a
-file next to the key (`timestamp_path`), saved at start, every `SAVE_INTERVAL_S` while sending and
-at `close`, and a start takes max(clock, stored + 1).
+file next to the key (`timestamp_path`), saved at start, every `SAVE_INTERVAL_S` from a thread of
+its own (`TimestampSaver`: no frame sent waits on the file) and at `close`, and a start takes
+max(clock, stored + 1).
 
 Incoming (`LinkSigner.admit`, one per link, as pymavlink keeps one table per connection): a
 frame is taken if its signature is right and its timestamp is newer than the last one taken on
 its stream, the (system, component, link id) of its sender; the first frame of a new stream may
 be at most a minute older than this end's own timestamp. A good timestamp newer than ours moves
 ours up to it. Anything else is unsigned, badly signed or replayed; it is counted and dropped,
-except the messages a signed link takes unsigned (`UNSIGNED_ACCEPTED`: HEARTBEAT, and
-RADIO_STATUS, which radios send unsigned, as the spec suggests), which never count as signed.
+and so, with no state taken from it, is every frame without a valid signature: the ids in
+`UNSIGNED_IGNORED` (HEARTBEAT, and RADIO_STATUS, which radios send unsigned) are only counted
+apart (`unsigned_ignored`), as what a peer without the key sends harmlessly, not as refusals.
 
 Sans-IO: the files (the key, the timestamps) are `wire.signing_files`; the clocks are injected,
 so it is tested without sockets or waiting.
@@ -37,7 +39,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from wire.errors import SigningError
-from wire.signing_files import KEY_BYTES, TimestampFile, load_key, timestamp_path
+from wire.signing_files import KEY_BYTES, TimestampFile, TimestampSaver, load_key, timestamp_path
 
 __all__ = [
     "KEY_BYTES",
@@ -46,13 +48,14 @@ __all__ = [
     "NO_COUNTS",
     "SAVE_INTERVAL_S",
     "TICKS_PER_S",
-    "UNSIGNED_ACCEPTED",
+    "UNSIGNED_IGNORED",
     "LinkSigner",
     "Signing",
     "SigningCounters",
     "SigningError",
     "TimestampClock",
     "TimestampFile",
+    "TimestampSaver",
     "Verdict",
     "load_key",
     "refusal_message",
@@ -66,9 +69,11 @@ MAVLINK_EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01 00:00:00 UTC as a Unix time
 TICKS_PER_S = 100_000  # the timestamp counts 10 us
 NEW_STREAM_WINDOW = 60 * TICKS_PER_S  # a new stream may start at most a minute behind us
 SAVE_INTERVAL_S = 10.0  # the spec asks for at least once a minute
-UNSIGNED_ACCEPTED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT,
-                               mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
-"""Message ids a signed link takes unsigned (or badly signed): they change no state."""
+UNSIGNED_IGNORED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT,
+                              mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
+"""Message ids a signed link drops unsigned (or badly signed) without counting a refusal: a peer
+without the key (a radio, a ground station not set up for signing) sends them harmlessly. They
+are dropped all the same: no frame without a valid signature reaches anyone."""
 
 SIGNATURE_LEN = 6
 _BLOCK_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN  # link id 1 + timestamp 6 + signature 6
@@ -155,8 +160,8 @@ class SigningCounters:
     replay_refused: int = 0
     """Right signature, but a timestamp not newer than its stream's last (or a new stream more
     than a minute behind us)."""
-    unsigned_accepted: int = 0
-    """Frames of `UNSIGNED_ACCEPTED` ids taken without a valid signature."""
+    unsigned_ignored: int = 0
+    """Frames of `UNSIGNED_IGNORED` ids without a valid signature: dropped, not refusals."""
 
     @property
     def refused(self) -> int:
@@ -168,7 +173,7 @@ class SigningCounters:
 
     def _values(self) -> tuple[int, int, int, int]:
         return (self.unsigned_refused, self.bad_signature_refused, self.replay_refused,
-                self.unsigned_accepted)
+                self.unsigned_ignored)
 
 
 NO_COUNTS = SigningCounters()
@@ -177,25 +182,31 @@ NO_COUNTS = SigningCounters()
 
 class Signing:
     """One process's signing: the key, the timestamp clock and where it is kept. Each link
-    gets a `LinkSigner` from `link(link_id)`; `close()` saves the last timestamp."""
+    gets a `LinkSigner` from `link(link_id)`; `close()` saves the last timestamp.
+
+    With a `store`, the timestamp is saved at once (an unwritable file fails here, naming it),
+    then every `save_interval_s` by a `TimestampSaver` thread (`background`; without it only
+    `save()` and `close()` save), a failed save told to `on_save_failed` from that thread."""
 
     def __init__(self, key: bytes, *, store: TimestampFile | None = None,
                  key_file: Path | None = None, now_unix_s: Callable[[], float] = time.time,
-                 monotonic: Callable[[], float] = time.monotonic,
-                 save_interval_s: float = SAVE_INTERVAL_S,
-                 unsigned_accepted: Iterable[int] = UNSIGNED_ACCEPTED) -> None:
+                 save_interval_s: float = SAVE_INTERVAL_S, background: bool = True,
+                 on_save_failed: Callable[[str], None] | None = None,
+                 unsigned_ignored: Iterable[int] = UNSIGNED_IGNORED) -> None:
         if not isinstance(key, bytes | bytearray) or len(key) != KEY_BYTES:
             raise SigningError(f"a signing key is {KEY_BYTES} bytes")
         self.key = bytes(key)
         self.key_file = key_file
         self.store = store
-        self.unsigned_accepted = frozenset(unsigned_accepted)
-        self._monotonic = monotonic
-        self._save_interval_s = save_interval_s
+        self.unsigned_ignored = frozenset(unsigned_ignored)
         self.clock = TimestampClock(store.load() if store is not None else None, now_unix_s)
-        self._saved_s = monotonic()
-        if store is not None:  # a start is recorded at once: an unwritable file fails here
-            store.save(self.clock.current)
+        self.saver: TimestampSaver | None = None
+        if store is not None:
+            store.save(self.clock.current)  # a start is recorded at once
+            self.saver = TimestampSaver(store, lambda: self.clock.last, save_interval_s,
+                                        on_save_failed)
+            if background:
+                self.saver.start()
         self.links: list[LinkSigner] = []
 
     @classmethod
@@ -219,19 +230,17 @@ class Signing:
         return total
 
     def next_timestamp(self) -> int:
-        value = self.clock.next()
-        if self.store is not None and self._monotonic() - self._saved_s >= self._save_interval_s:
-            self.save()
-        return value
+        """The next frame's timestamp: the clock only, never the file (the saver's job)."""
+        return self.clock.next()
 
-    def save(self) -> None:
-        """Keep the last timestamp used (or seen) for the next start."""
-        self._saved_s = self._monotonic()
-        if self.store is not None and self.clock.last >= 0:
-            self.store.save(self.clock.last)
+    def save(self) -> bool:
+        """Keep the last timestamp used (or seen) for the next start, now; False if the save
+        failed (told to `on_save_failed`; the file keeps its last good value)."""
+        return True if self.saver is None else self.saver.save_now()
 
-    def close(self) -> None:
-        self.save()
+    def close(self) -> bool:
+        """Stop the saver's thread and save the last timestamp, for the next start."""
+        return True if self.saver is None else self.saver.close()
 
 
 class LinkSigner:
@@ -251,13 +260,13 @@ class LinkSigner:
         self.refusals = 0  # those of them refused
         self.last_failure: Verdict | None = None
         self._refused = {Verdict.UNSIGNED: 0, Verdict.BAD_SIGNATURE: 0, Verdict.REPLAYED: 0}
-        self._unsigned_accepted = 0
+        self._unsigned_ignored = 0
 
     @property
     def counters(self) -> SigningCounters:
         return SigningCounters(self._refused[Verdict.UNSIGNED],
                                self._refused[Verdict.BAD_SIGNATURE],
-                               self._refused[Verdict.REPLAYED], self._unsigned_accepted)
+                               self._refused[Verdict.REPLAYED], self._unsigned_ignored)
 
     def arm(self, state: Any) -> None:
         """Make pymavlink's signing state `state` sign the next frame."""
@@ -293,7 +302,7 @@ class LinkSigner:
 
     def admit(self, msg: Any) -> bool:
         """True if the decoded message `msg` may go on: validly signed (then its `get_signed()`
-        says so), or of an id taken unsigned. Counts what it refuses."""
+        says so). Counts what it drops: a refusal, or an `UNSIGNED_IGNORED` id ignored."""
         frame = bytes(msg.get_msgbuf())
         verdict = self.verdict(frame, msg.get_srcSystem(), msg.get_srcComponent())
         if verdict is Verdict.SIGNED:
@@ -303,9 +312,9 @@ class LinkSigner:
         msg._signed = False
         self.failures += 1
         self.last_failure = verdict
-        if msg.get_msgId() in self.signing.unsigned_accepted:
-            self._unsigned_accepted += 1
-            return True
+        if msg.get_msgId() in self.signing.unsigned_ignored:
+            self._unsigned_ignored += 1
+            return False  # no state from a frame without a valid signature, HEARTBEAT included
         self._refused[verdict] += 1
         self.refusals += 1
         return False

@@ -1,16 +1,20 @@
 """MAVLink 2 signing's files: the secret key (`load_key`: 64 hex characters that only its owner may
 read) and the last timestamp used with it (`TimestampFile`, `KEYFILE.timestamp` beside the key,
-shared under a lock by the processes using the key, never lowered). The protocol itself is
-`wire.signing`.
+shared under a lock by the processes using the key, never lowered), and `TimestampSaver`, which
+saves it from a thread of its own so that no frame sent waits on the file. The protocol itself
+is `wire.signing`.
 """
 
 from __future__ import annotations
 
 import os
 import stat
+import threading
+from collections.abc import Callable
 from pathlib import Path
 
 from wire.errors import SigningError
+from wire.shutdown import block_stop_signals_in_this_thread
 
 try:  # POSIX: processes sharing one timestamp file take turns
     import fcntl
@@ -127,3 +131,60 @@ class TimestampFile:
 def _lock(fd: int, *, shared: bool) -> None:
     if fcntl is not None:
         fcntl.flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX)  # released by close
+
+
+class TimestampSaver:
+    """Saves `value()` (the last timestamp used) to `store` every `interval_s`, from a thread of
+    its own (`start`), and once more at `close`.
+
+    Off the send path: saving takes the file's lock, which other processes using the key share,
+    and an fsync, either of which can take longer than a lockstep step (or than FS_SITL_TMO); a
+    frame sent meanwhile only reads the clock. A save that fails (a disk full or read-only, a
+    file garbled by another process) leaves the file as it was, the last good value, and is
+    told to `on_failed` (from the saver's thread: it must only note it); the next interval tries
+    again. `failures` counts them.
+    """
+
+    def __init__(self, store: TimestampFile, value: Callable[[], int], interval_s: float,
+                 on_failed: Callable[[str], None] | None = None) -> None:
+        if not interval_s > 0:
+            raise ValueError(f"save interval must be > 0 s, got {interval_s}")
+        self.store = store
+        self.interval_s = interval_s
+        self.failures = 0
+        self.saved: int | None = None  # the value the file holds after our last good save
+        self._value = value
+        self._on_failed = on_failed
+        self._lock = threading.Lock()  # one save at a time: the thread's and close's
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="signing-timestamp-saver",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        block_stop_signals_in_this_thread()  # a Ctrl-C is the main thread's to handle
+        while not self._stop.wait(self.interval_s):
+            self.save_now()
+
+    def save_now(self) -> bool:
+        """Save the value now (waiting for a save under way); False if it failed."""
+        with self._lock:
+            value = self._value()
+            if value < 0 or value == self.saved:
+                return True
+            try:
+                self.saved = self.store.save(value)
+            except SigningError as exc:
+                self.failures += 1
+                if self._on_failed is not None:
+                    self._on_failed(f"{exc}; the file keeps the last value saved")
+                return False
+            return True
+
+    def close(self) -> bool:
+        """Stop the thread (it ends after the save under way, if any) and save once more."""
+        self._stop.set()
+        return self.save_now()
