@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import queue
 import selectors
 import sys
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 from autopilot.controller import diagonal_model
 from autopilot.message_builders import heartbeat_message
@@ -30,6 +31,7 @@ from wire.cli import (
 )
 from wire.codec import Codec, MavlinkMessage, mavlink
 from wire.errors import LinkError, MessageError, VehicleFileError, WireError
+from wire.faults import ENCODE, MESSAGE, RECEIVE, TIMESTAMP
 from wire.geo import GeoOrigin
 from wire.links import (
     COMMAND_BUFFER_BYTES,
@@ -40,7 +42,7 @@ from wire.links import (
     spin_for,
 )
 from wire.modes import LAW_NAMES
-from wire.shutdown import stop_requested_flag
+from wire.shutdown import StopFlag, stop_requested_flag
 from wire.signing import Signing, Verdict, refusal_message
 from wire.vehicle import Vehicle, VehicleFile, load_vehicle_file
 
@@ -110,6 +112,8 @@ class _Setup:
     gcs: list[LinkSpec]
     api: set[LinkSpec]
     signing: Signing | None
+    # the signing timestamp saver's failures, told from its thread, contained by the loop
+    save_failures: queue.SimpleQueue[str] = field(default_factory=queue.SimpleQueue)
 
 
 def _setup(args: argparse.Namespace) -> _Setup:
@@ -129,11 +133,12 @@ def _setup(args: argparse.Namespace) -> _Setup:
         api_specs.add(spec)
         if spec not in specs:
             specs.append(spec)
-    signing = (Signing.from_key_file(args.signing_key_file)
+    save_failures: queue.SimpleQueue[str] = queue.SimpleQueue()
+    signing = (Signing.from_key_file(args.signing_key_file, on_save_failed=save_failures.put)
                if args.signing_key_file is not None else None)
     return _Setup(file, diagonal_model(file.model) if args.ignore_m23 else file.model,
                   GeoOrigin(*args.origin), instance_system_id(args.instance),
-                  LinkSpec("udpout", *sitl), specs, api_specs, signing)
+                  LinkSpec("udpout", *sitl), specs, api_specs, signing, save_failures)
 
 
 def _say(text: str) -> None:
@@ -145,50 +150,92 @@ def _say_refused(addr: tuple[str, int], verdict: Verdict) -> None:
 
 
 class _Shell:
-    """The UDP shell around the node: its links, what it sends where, the select loop."""
+    """The UDP shell around the node: its links, what it sends where, the select loop.
 
-    def __init__(self, node: AutopilotNode, setup: _Setup) -> None:
+    What raises in one link's receive, one message's handling or one message's encoding is
+    contained by the node (`AutopilotNode.contain`): counted, said once, the loop goes on. Only
+    a SITL of another actuator scale (SitlRefused) ends it."""
+
+    def __init__(self, node: AutopilotNode, setup: _Setup, stop: StopFlag) -> None:
         self.node = node
         self.system_id = setup.system_id
+        self.stop = stop
+        self.save_failures = setup.save_failures
         codec = Codec(setup.system_id, COMPONENT_ID, signing=setup.signing)
         # signing link ids: 0 the SITL link, 1, 2, ... the ground-station links in order
-        self.sitl_link = UdpLink(setup.sitl, codec, on_signing_refused=_say_refused)
+        self.sitl_link = UdpLink(setup.sitl, codec, on_signing_refused=_say_refused,
+                                 on_too_many=_say)
         self.links = [UdpLink(s, Codec(setup.system_id, COMPONENT_ID, signing=setup.signing,
                                        link_id=i + 1),
                               adopt=lambda m: from_ground_station(m, setup.system_id),
                               recv_buffer_bytes=COMMAND_BUFFER_BYTES,
-                              on_signing_refused=_say_refused)
+                              on_signing_refused=_say_refused, on_too_many=_say)
                       for i, s in enumerate(setup.gcs)]
         self.selector = selectors.DefaultSelector()
         self.selector.register(self.sitl_link.sock, selectors.EVENT_READ, -1)
         for i, link in enumerate(self.links):
             self.selector.register(link.sock, selectors.EVENT_READ, i)
+        # a signal wakes the loop at once, whichever thread the kernel gave it to
+        self.selector.register(stop.wakeup, selectors.EVENT_READ, -2)
         self.intake = SitlIntake(node)
         self.last_state_s = -math.inf  # when the last state was answered
 
-    def dispatch(self, out: Outbox) -> None:
+    def dispatch(self, out: Outbox, *, nested: bool = False) -> None:
+        """Send what the node asks; one that cannot be encoded is contained, the rest go."""
+        for line in out.said:
+            _say(line)
+        failed = Outbox()
+
+        def send(link: UdpLink, msg: MavlinkMessage, where: str, now: float | None = None
+                 ) -> None:
+            try:
+                if now is None:
+                    link.send(msg)
+                else:
+                    link.queue(msg, now)
+            except Exception as exc:
+                failed.extend(self.node.contain(ENCODE, f"{msg.get_type()} to {where}", exc))
+
         for msg in out.to_sitl:
-            self.sitl_link.send(msg)
+            send(self.sitl_link, msg, "the SITL")
         now = time.monotonic()
         for msg in out.telemetry:  # per-step records: queued, several to a datagram
             for i in self.node.telemetry_targets(msg):
-                self.links[i].queue(msg, now)
+                send(self.links[i], msg, f"link {i}", now)
         for msg in out.broadcast:
-            for link in self.links:
-                link.send(msg)
+            for i, link in enumerate(self.links):
+                send(link, msg, f"link {i}")
         for skip, msg in out.broadcast_except:
             for i, link in enumerate(self.links):
                 if i not in skip:
-                    link.send(msg)
+                    send(link, msg, f"link {i}")
         for i, msg in out.to_link:
-            self.links[i].send(msg)
+            send(self.links[i], msg, f"link {i}")
+        if nested:  # the texts about a failed send failed too: stderr only, no loop
+            for line in failed.said:
+                _say(line)
+        elif not failed.is_empty():
+            self.dispatch(failed, nested=True)
+
+    def _received(self, link: UdpLink, what: str, max_datagrams: int) -> list[MavlinkMessage]:
+        try:
+            return link.receive(max_datagrams)
+        except Exception as exc:
+            self.dispatch(self.node.contain(RECEIVE, f"{what} receive", exc))
+            return []
 
     def serve_sitl(self) -> None:
         # one datagram a turn: the lockstep sends one state and waits, so draining the socket
         # would cost a failed read every step; anything more waiting wakes the next select
-        for msg in self.sitl_link.receive(1):
+        for msg in self._received(self.sitl_link, "SITL link", 1):
             now = time.monotonic()
-            fed = self.intake.feed(msg)
+            try:
+                fed = self.intake.feed(msg)
+            except SitlRefused:
+                raise
+            except Exception as exc:
+                self.dispatch(self.node.contain(MESSAGE, f"SITL {msg.get_type()}", exc))
+                continue
             if fed.said is not None:
                 _say(fed.said)
             self.dispatch(fed.out)
@@ -198,16 +245,25 @@ class _Shell:
                 self.dispatch(self.node.take_records())  # built once the command has gone
 
     def serve_gcs(self, i: int) -> None:
-        for msg in self.links[i].receive(GCS_DATAGRAMS_PER_TURN):
+        for msg in self._received(self.links[i], f"link {i}", GCS_DATAGRAMS_PER_TURN):
             if not from_ground_station(msg, self.system_id):
                 continue  # our own echo
             self.dispatch(self.node.on_gcs_from(i, msg, time.monotonic()))
 
-    def run(self, stop_requested: Callable[[], bool]) -> None:
-        """Serve until asked to stop; raises SitlRefused for a SITL of another scale."""
+    def _contain_save_failures(self) -> None:
+        """The timestamp saver's failures (told from its thread): counted and said here."""
+        while not self.save_failures.empty():
+            try:
+                text = self.save_failures.get_nowait()
+            except queue.Empty:
+                return
+            self.dispatch(self.node.contain(TIMESTAMP, "signing timestamp not saved", text))
+
+    def run(self) -> None:
+        """Serve until a signal asks to stop; raises SitlRefused for a SITL of another scale."""
         node, links, next_sitl_hello = self.node, self.links, 0.0
         all_links = (self.sitl_link, *links)
-        while not stop_requested():
+        while not self.stop():
             now = time.monotonic()
             if now >= next_sitl_hello:
                 # so a SITL learns where we are, also one restarted after we started
@@ -221,13 +277,16 @@ class _Shell:
                     and spin_for(self.sitl_link.sock, SPIN_S)):
                 timeout = 0.0
             ready = {key.data for key, _ in self.selector.select(timeout)}
+            if -2 in ready:
+                self.stop.drain()
             # the lockstep first, and again after each ground-station link's share: a flood of
             # ground-station traffic delays a control step by one share at most
             if -1 in ready:
                 self.serve_sitl()
-            for i in sorted(ready - {-1}):
+            for i in sorted(ready - {-1, -2}):
                 self.serve_gcs(i)
                 self.serve_sitl()
+            self._contain_save_failures()
             now = time.monotonic()
             if now >= flush_s:
                 for link in links:
@@ -240,7 +299,10 @@ class _Shell:
         # so that ground stations know at once, not after a silence (a SIGKILL says nothing)
         goodbye = heartbeat_message(self.node.commander.mode, False, mavlink.MAV_STATE_POWEROFF)
         for link in self.links:
-            link.send(goodbye)
+            try:
+                link.send(goodbye)
+            except Exception as exc:  # the way out goes on: every link is closed
+                _say(f"goodbye HEARTBEAT not sent: {exc}")
         for link in (self.sitl_link, *self.links):
             link.close()
 
@@ -263,12 +325,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"autopilot: {args.vehicle}: {exc}", file=sys.stderr)
         return 2
     node.defer_records = True  # the lockstep's command first, the per-step record after
-    shell = _Shell(node, setup)
-    stop_requested = stop_requested_flag()
+    stop = stop_requested_flag()
+    shell = _Shell(node, setup, stop)
     _say(f"{args.controller} on {setup.model.name}, SITL {setup.sitl.url}, links "
          f"{', '.join(s.url for s in setup.gcs)}, system id {setup.system_id}")
     try:
-        shell.run(stop_requested)
+        shell.run()
     except SitlRefused as exc:
         _say(f"refusing the SITL at {setup.sitl.host}:{setup.sitl.port}: {exc}")
         return 2
@@ -276,8 +338,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         shell.close()
         if setup.signing is not None:
             setup.signing.close()  # the last timestamp, for the next start
-        _say(f"stopped after {node.steps_computed} control steps")
-    return 0
+            while not setup.save_failures.empty():
+                _say(f"signing timestamp not saved: {setup.save_failures.get_nowait()}")
+        faults = ", ".join(f"ERR_{kind} {n}" for kind, n in node.faults.nonzero())
+        _say(f"stopped after {node.steps_computed} control steps"
+             + (f"; faults contained: {faults}" if faults else ""))
+    return stop.exit_code  # 143 after SIGTERM, 130 after SIGINT (wire.shutdown)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.gcs_watch import ACTION_WORDS, GcsAction
-from autopilot.guided import TargetError, position_target_ned, reposition_target_ned
+from autopilot.guided import TargetError, reposition_target_ned, target_of_message
 from autopilot.mavlink.commands import CommandParams, CommandRejected
 from autopilot.mission_acceptance import target_problem
 from autopilot.mission_engine import Event, MissionEngine
@@ -37,12 +37,15 @@ _M = mavlink
 @dataclass(frozen=True, kw_only=True)
 class Situation:
     """What the commander reads of the moment: the SITL's last observation and whether it is
-    lost, its step, and the controller's hand point distance l."""
+    lost, its step, the controller's hand point distance l, and the hand point [north, east] m
+    a target's distance is measured from (the last observation's, else the start pose's: the
+    one a mission's first waypoint is measured from)."""
 
     obs: Observation | None
     sitl_lost: bool
     dt_us: int
     hand_point_l_m: float
+    here_ned_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -158,8 +161,7 @@ class Commander:
             target = reposition_target_ned(p, self._origin)
         except TargetError as exc:
             raise CommandRejected(_M.MAV_RESULT_DENIED, str(exc)) from exc
-        here = None if now.obs is None else hand_point(now.obs.eta, now.hand_point_l_m)
-        problem = target_problem(target, here, self._params)
+        problem = target_problem(target, self._here(now), self._params)
         if problem is not None:
             raise CommandRejected(_M.MAV_RESULT_DENIED, problem)
         self.set_mode(MODE_GUIDED, now)
@@ -167,16 +169,29 @@ class Commander:
         return _M.MAV_RESULT_ACCEPTED
 
     def position_target(self, msg: MavlinkMessage, now: Situation) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED: GUIDED's new target (ignored, and said, elsewhere)."""
+        """SET_POSITION_TARGET_LOCAL_NED or _GLOBAL_INT: GUIDED's new target, held to the rules
+        a DO_REPOSITION is (it has no ACK: a refusal is said, and the target in force stays);
+        ignored, and said, in another mode."""
         if self.mode != MODE_GUIDED:
             self._fx.say(_M.MAV_SEVERITY_WARNING, "position target ignored: not in GUIDED")
             return
         eta = None if now.obs is None else now.obs.eta
         try:
-            self.hold_point = position_target_ned(msg.coordinate_frame, msg.x, msg.y, eta,
-                                                  now.hand_point_l_m)
+            target = target_of_message(msg, eta, now.hand_point_l_m, self._origin)
         except TargetError as exc:
-            self._fx.say(_M.MAV_SEVERITY_WARNING, f"position target: {exc}")
+            self._fx.say(_M.MAV_SEVERITY_WARNING, f"position target refused: {exc}")
+            return
+        problem = target_problem(target, self._here(now), self._params)
+        if problem is not None:
+            self._fx.say(_M.MAV_SEVERITY_WARNING, f"position target refused: {problem}")
+            return
+        self.hold_point = target
+
+    @staticmethod
+    def _here(now: Situation) -> np.ndarray | None:
+        if now.here_ned_m is not None:
+            return now.here_ned_m
+        return None if now.obs is None else hand_point(now.obs.eta, now.hand_point_l_m)
 
     # --- the mission -------------------------------------------------------------------------
 

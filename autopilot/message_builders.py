@@ -12,19 +12,20 @@ from collections.abc import Callable
 
 from autopilot.laws.qv import QVModel
 from autopilot.vehicle_status import NO_COUNTS, VehicleStatus
-from wire.codec import MavlinkMessage, mavlink
+from wire.codec import MavlinkMessage, mavlink, saturated_float32
 from wire.errors import WireError
 from wire.geo import GeoOrigin, body_to_ned, to_dege7
 from wire.links import RxCounters
 from wire.messages import Observation, dt_message
 from wire.mission_items import UINT16_MAX
 from wire.modes import MODE_AUTO
-from wire.records import MODEL_CONSTANT_NAMES, RX_BAD, RX_DROP, RX_SIGN
+from wire.records import FAULT_PREFIX, MODEL_CONSTANT_NAMES, RX_BAD, RX_DROP, RX_SIGN
 
 _M = mavlink
 STATUSTEXT_LEN = 50
 """Bytes in STATUSTEXT.text."""
 INT32_MAX = 2**31 - 1
+INT16_MAX = 2**15 - 1
 
 _VALID_SEVERITIES = frozenset(
     v for v in mavlink.enums["MAV_SEVERITY"] if v != mavlink.MAV_SEVERITY_ENUM_END
@@ -116,11 +117,12 @@ def _uint16(count: int) -> int:
     return min(count, UINT16_MAX)
 
 
-def sys_status_message(sitl_ready: bool, rx: RxCounters = NO_COUNTS) -> MavlinkMessage:
+def sys_status_message(sitl_ready: bool, rx: RxCounters = NO_COUNTS,
+                       faults: int = 0) -> MavlinkMessage:
     """The receive counters of every link: errors_comm all that was thrown away, errors_count1
     datagrams with bad bytes, errors_count2 datagrams from strangers, errors_count3 frames
-    refused by signing (each saturating at 65535), drop_rate_comm the bad frames' share of all
-    frames in c%."""
+    refused by signing, errors_count4 the faults contained (`wire.faults`, every kind; each
+    saturating at 65535), drop_rate_comm the bad frames' share of all frames in c%."""
     sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_GPS
                | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
     seen = rx.frames + rx.bad_frames
@@ -128,7 +130,8 @@ def sys_status_message(sitl_ready: bool, rx: RxCounters = NO_COUNTS) -> MavlinkM
     return mavlink.MAVLink_sys_status_message(
         sensors, sensors, sensors if sitl_ready else 0, 0, 0, -1, -1, drop_rate,
         _uint16(rx.bad_datagrams + rx.dropped_datagrams + rx.signing_refused),
-        _uint16(rx.bad_datagrams), _uint16(rx.dropped_datagrams), _uint16(rx.signing_refused), 0)
+        _uint16(rx.bad_datagrams), _uint16(rx.dropped_datagrams), _uint16(rx.signing_refused),
+        _uint16(faults))
 
 
 def rx_counter_messages(rx: RxCounters, t_ms: int) -> list[MavlinkMessage]:
@@ -136,6 +139,13 @@ def rx_counter_messages(rx: RxCounters, t_ms: int) -> list[MavlinkMessage]:
     return [mavlink.MAVLink_named_value_int_message(t_ms, name.encode(), min(value, INT32_MAX))
             for name, value in ((RX_BAD, rx.bad_datagrams), (RX_DROP, rx.dropped_datagrams),
                                 (RX_SIGN, rx.signing_refused))]
+
+
+def fault_counter_messages(faults: tuple[tuple[str, int], ...],
+                           t_ms: int) -> list[MavlinkMessage]:
+    """ERR_<kind> as NAMED_VALUE_INT (int32, saturating), for each kind that has counted one."""
+    return [mavlink.MAVLink_named_value_int_message(
+        t_ms, f"{FAULT_PREFIX}{kind}".encode(), min(n, INT32_MAX)) for kind, n in faults]
 
 
 def model_constant_messages(qv: QVModel, t_ms: int) -> list[MavlinkMessage]:
@@ -151,9 +161,10 @@ def attitude_message(obs: Observation) -> MavlinkMessage:
 
 
 def _velocity_ned(obs: Observation) -> tuple[float, float]:
-    """The water-relative velocity of O turned into NED (the current is not in it)."""
+    """The water-relative velocity of O turned into NED (the current is not in it); float32's
+    range holds any one speed the SITL can send, not always their rotation."""
     vn, ve = body_to_ned(obs.eta[2], obs.nu_r)
-    return float(vn), float(ve)
+    return saturated_float32(vn), saturated_float32(ve)
 
 
 def local_position_message(obs: Observation) -> MavlinkMessage:
@@ -162,14 +173,23 @@ def local_position_message(obs: Observation) -> MavlinkMessage:
         time_boot_ms(obs), float(obs.eta[0]), float(obs.eta[1]), 0.0, vn, ve, 0.0)
 
 
+def _clamped(value: float, limit: int) -> int:
+    """A finite value as a whole number within +-limit (an integer field's range); NaN is 0."""
+    return 0 if math.isnan(value) else round(min(max(value, -limit), limit))
+
+
 def global_position_message(obs: Observation, origin: GeoOrigin) -> MavlinkMessage:
-    """lat/lon of O on the flat earth about the origin (degE7), velocity in cm/s, hdg in cdeg."""
+    """lat/lon of O on the flat earth about the origin (degE7), velocity in cm/s, hdg in cdeg;
+    a position off the globe is reported at its edge (lat +-90, lon wrapped), a speed beyond
+    int16's cm/s at its bound: a diverging state must not stop the stream."""
     vn, ve = _velocity_ned(obs)
     lat, lon = origin.to_global(float(obs.eta[0]), float(obs.eta[1]))
+    lat = min(max(lat, -90.0), 90.0) if not math.isnan(lat) else 0.0
+    lon = (lon + 180.0) % 360.0 - 180.0 if math.isfinite(lon) else 0.0
     hdg = round(math.degrees(obs.eta[2]) % 360.0 * 100) % 36000
     return mavlink.MAVLink_global_position_int_message(
-        time_boot_ms(obs), to_dege7(lat), to_dege7(lon), 0, 0, round(vn * 100), round(ve * 100),
-        0, hdg)
+        time_boot_ms(obs), to_dege7(lat), to_dege7(lon), 0, 0, _clamped(vn * 100, INT16_MAX),
+        _clamped(ve * 100, INT16_MAX), 0, hdg)
 
 
 def gps_global_origin_message(origin: GeoOrigin) -> MavlinkMessage:
@@ -256,12 +276,14 @@ def mission_current_of(s: VehicleStatus) -> list[MavlinkMessage]:
 BUILDERS: dict[int, Callable[[VehicleStatus], list[MavlinkMessage]]] = {
     _M.MAVLINK_MSG_ID_HEARTBEAT: lambda s: [heartbeat(s)],
     _M.MAVLINK_MSG_ID_SYS_STATUS: lambda s: [
-        sys_status_message(s.obs is not None and not s.sitl_lost, s.rx)],
+        sys_status_message(s.obs is not None and not s.sitl_lost, s.rx,
+                           sum(n for _, n in s.faults))],
     _M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: lambda s: model_constant_messages(
         s.qv, time_boot_ms(s.obs)),
     # DT_US: the step is the SITL's, known once it has spoken
     _M.MAVLINK_MSG_ID_NAMED_VALUE_INT: lambda s: ([] if s.obs is None else [
-        dt_message(s.dt_us, time_boot_ms(s.obs))]) + rx_counter_messages(s.rx, time_boot_ms(s.obs)),
+        dt_message(s.dt_us, time_boot_ms(s.obs))]) + rx_counter_messages(s.rx, time_boot_ms(s.obs))
+    + fault_counter_messages(s.faults, time_boot_ms(s.obs)),
     _M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: lambda s: [gps_global_origin_message(s.origin)],
     _M.MAVLINK_MSG_ID_HOME_POSITION: lambda s: [home_position_message(s.origin)],
     _M.MAVLINK_MSG_ID_ATTITUDE: _with_obs(attitude_message),

@@ -8,35 +8,42 @@ what goes out unasked is timed by `autopilot.streams` and built by `autopilot.me
 from the node's `VehicleStatus`; GUIDED targets are converted by `autopilot.guided`; the
 protocols are `autopilot.mavlink`'s. The lockstep's bookkeeping and the SITL-loss failsafe's clock
 are `autopilot.lockstep_follow`'s. Frames: NED; hand point l ahead of O.
+
+Nothing that one message, one record or one tick raises leaves the node: it is contained
+(`contain`, `wire.faults`), counted per kind (streamed as ERR_<kind>, SYS_STATUS errors_count4),
+said once per cause in a STATUSTEXT and on stderr (`Outbox.said`), and the node goes on. An
+exception in the control step trips the numerical failsafe instead: zero thrust, disarmed,
+CRITICAL.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 
 import numpy as np
 
 from autopilot.commander import Commander, Effects, Situation
+from autopilot.control_step import control_step
 from autopilot.controller import TrackingController
 from autopilot.gcs_watch import GcsWatch
 from autopilot.lockstep_follow import Answer, SitlWatch, Step, classify, unwrapped
-from autopilot.mavlink.commands import CommandHandler, CommandRejected, set_mission_current_callback
-from autopilot.mavlink.mission_server import MissionServer
-from autopilot.mavlink.params import ParamRejected, ParamServer, ParamStore
+from autopilot.mavlink.commands import CommandRejected
+from autopilot.mavlink.params import ParamStore
 from autopilot.message_builders import heartbeat, statustext_message
-from autopilot.mission_acceptance import accept_mission, plan_for, speed_problem
+from autopilot.mission_acceptance import accept_mission
 from autopilot.mission_engine import Event
-from autopilot.numeric_guard import NOT_FINITE, force_trouble, speed_bounds, state_trouble
+from autopilot.numeric_guard import NOT_FINITE, speed_bounds, state_trouble
 from autopilot.outbox import Outbox
-from autopilot.param_table import controller_from_params, param_specs
-from autopilot.step_record import telemetry_message
+from autopilot.param_table import after_change, controller_from_params, param_specs
+from autopilot.routes import MissionHooks, build_routes
 from autopilot.sticks import Sticks
 from autopilot.streams import SITL_READY, Streams
-from autopilot.tracking import IntegralState, hand_point, output_of
+from autopilot.tracking import IntegralState, hand_point
 from autopilot.vehicle_status import VehicleStatus
 from wire.codec import MavlinkMessage, mavlink
 from wire.errors import MissionRejected
+from wire.faults import ENCODE, MESSAGE, STEP, TICK, FaultLog, describe
 from wire.geo import GeoOrigin
 from wire.links import RxCounters
 from wire.messages import Observation, actuator_message
@@ -49,15 +56,8 @@ __all__ = ["COMPONENT_ID", "SYSTEM_ID", "AutopilotNode", "Outbox"]
 
 SYSTEM_ID = 1  # the default; `--instance N` makes it N + 1 (AutopilotNode's system_id)
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
+TICK_RETRY_S = 0.01  # after a tick that raised, the next is not before (no spinning on it)
 _M = mavlink
-
-
-@dataclass(frozen=True)
-class _Endpoint:
-    """A protocol endpoint, and the (request, reply) types its protocol sends to every link."""
-
-    handle: Callable[[MavlinkMessage, float, int], list[MavlinkMessage]]
-    to_every_link: frozenset[tuple[str, str]] = frozenset()
 
 
 class AutopilotNode:
@@ -69,7 +69,6 @@ class AutopilotNode:
         """`model`: the controller's own, if not the file's; `api_links` get QVTLM at once;
         `system_id`: this vehicle's MAVLink system id, the one its protocols answer to."""
         self.system_id = system_id
-        self._for_us = (0, system_id)  # target_system of a message for this vehicle
         if law not in LAW_NAMES:
             raise ValueError(f"unknown controller {law!r}: choose one of {LAW_NAMES}")
         self.model = file.model if model is None else model
@@ -88,8 +87,15 @@ class AutopilotNode:
                     hurry_status=lambda: self.streams.send_soon(SITL_READY)),
             params=self.params, origin=self.origin,
             speed_bounds=self._speed_bounds)
-        self._wire_protocols(system_id)
         self.sticks = Sticks()
+        routes = build_routes(
+            system_id, COMPONENT_ID, params=self.params, on_param_change=self._on_param_change,
+            missions=MissionHooks(self._check_mission, self._take_mission, self._on_set_current),
+            commander=self.commander, situation=self._situation, sticks=self.sticks,
+            status=self.status, stream_commands=self.streams.commands(self.status),
+            on_command_fault=lambda name, exc: self._note_fault(MESSAGE, f"command {name}", exc))
+        self.param_server, self.mission_server = routes.param_server, routes.mission_server
+        self.commands, self._routes = routes.commands, routes
         self.state = IntegralState()
         self.last_obs: Observation | None = None
         self._answer: Answer | None = None
@@ -99,45 +105,13 @@ class AutopilotNode:
         self.steps_computed = 0
         self.sitl = SitlWatch()
         self.rx = RxCounters()  # the links' receive counters, kept current by the UDP shell
+        self.faults = FaultLog()  # what was contained, here and in the UDP shell
+        self._tick_hold_s = -math.inf  # no tick before this (one raised)
         self.gcs = GcsWatch()
         # True: a step's per-step record is built after its command has gone (`take_records`),
         # so that building it does not delay the lockstep
         self.defer_records = False
         self._records: list[Callable[[], MavlinkMessage]] = []
-
-    def _wire_protocols(self, system_id: int) -> None:
-        """The protocol endpoints, and which messages and commands go to whom."""
-        cmd = self.commander
-        self.param_server = ParamServer(self.params, self._on_param_change, system_id=system_id,
-                                        component_id=COMPONENT_ID)
-        self.mission_server = MissionServer(
-            system_id, COMPONENT_ID, validate=self._check_mission,
-            on_mission_changed=self._take_mission, on_set_current=self._on_set_current,
-            status=self.status)
-        self.commands = CommandHandler(system_id, COMPONENT_ID, {
-            _M.MAV_CMD_COMPONENT_ARM_DISARM: lambda p: cmd.arm(p, self._situation()),
-            _M.MAV_CMD_DO_SET_MODE: lambda p: cmd.set_mode_command(p, self._situation()),
-            _M.MAV_CMD_MISSION_START: lambda p: cmd.mission_start(p, self._situation()),
-            _M.MAV_CMD_DO_SET_MISSION_CURRENT: set_mission_current_callback(self.mission_server),
-            _M.MAV_CMD_DO_REPOSITION: lambda p: cmd.reposition(p, self._situation()),
-            **self.streams.commands(self.status),
-        })
-        self._endpoints = (
-            _Endpoint(lambda msg, now_s, link: self.mission_server.handle(msg, now_s)),
-            # the parameter protocol: every ground station learns the value a PARAM_SET leaves
-            _Endpoint(lambda msg, now_s, link: self.param_server.handle(msg, now_s),
-                      frozenset({("PARAM_SET", "PARAM_VALUE")})),
-            _Endpoint(lambda msg, now_s, link: self.commands.handle(msg, now_s, link=link)),
-        )
-        # messages with no protocol of their own, each for this vehicle only
-        self._on_message: dict[str, Callable[[MavlinkMessage, float], None]] = {
-            "SET_MODE": lambda msg, now_s: cmd.set_mode(msg.custom_mode, self._situation())
-            if msg.target_system in self._for_us else None,
-            "MANUAL_CONTROL": lambda msg, now_s: self.sticks.on_message(msg, now_s)
-            if msg.target in self._for_us else None,
-            "SET_POSITION_TARGET_LOCAL_NED": lambda msg, now_s: cmd.position_target(
-                msg, self._situation()) if msg.target_system in self._for_us else None,
-        }
 
     def set_dt_us(self, dt_us: int) -> None:
         """The SITL's step (it announces it): a new step is a new simulation."""
@@ -151,50 +125,78 @@ class AutopilotNode:
     # --- incoming ----------------------------------------------------------------------------
 
     def on_sitl(self, obs: Observation, now_s: float) -> Outbox:
+        """One observation: the step's command (and record). Whatever raises while it is
+        computed trips the numerical failsafe: zero thrust, disarmed, CRITICAL."""
+        try:
+            out = self._observed(obs, now_s)
+        except Exception as exc:
+            out = self._step_failed(obs, exc)
+        out.extend(self._take_pending())
+        return out
+
+    def _observed(self, obs: Observation, now_s: float) -> Outbox:
         last = self._answer
         seen = classify(last, obs.step, self.commander.armed)
-        if seen is Step.REPEAT:
-            return Outbox(to_sitl=[last.actuator])  # its answer was lost: the same command again
-        if seen is Step.LATE:
-            return Outbox()
+        if seen in (Step.REPEAT, Step.LATE):
+            # the SITL spoke: a repeat (our answer lost one way) is no silence
+            self._heard_sitl(obs, now_s)
+            # a repeat's answer was lost: the same command again
+            return Outbox(to_sitl=[last.actuator]) if seen is Step.REPEAT else Outbox()
         if seen is Step.NEXT:
             self.state = last.next_state
         elif seen is Step.JUMP:  # a restarted SITL: as if lost and back, it waits for an arm
             self._restart_control()
             self._psi_unwrapped = None
             self.commander.on_sitl_jump(obs.step)
-        if self.last_obs is None or self.sitl.lost:
-            self.streams.send_soon(SITL_READY)  # STANDBY now: say so without waiting
-        if self.sitl.heard(now_s):
-            self._say(_M.MAV_SEVERITY_NOTICE, f"SITL back at step {obs.step}: arm to move")
+        self._heard_sitl(obs, now_s)
         trouble = state_trouble(obs.eta, obs.nu_r, self._speed_bounds)
         if trouble is not None:
             self.commander.numerical_fault(f"{trouble} at step {obs.step}")
             if trouble == NOT_FINITE:
                 # nothing to compute or show: a disarmed answer, and the last state stands
-                out = Outbox(to_sitl=[actuator_message(obs.time_usec, np.zeros(2), False)])
-                out.extend(self._take_pending())
-                return out
+                return Outbox(to_sitl=[actuator_message(obs.time_usec, np.zeros(2), False)])
         self.last_obs = obs
         self._psi_unwrapped = unwrapped(self._psi_unwrapped, obs.eta[2])
-        out = self._control(obs, now_s)
-        out.extend(self._take_pending())
+        return self._control(obs, now_s)
+
+    def _heard_sitl(self, obs: Observation, now_s: float) -> None:
+        if self.last_obs is None or self.sitl.lost:
+            self.streams.send_soon(SITL_READY)  # STANDBY now: say so without waiting
+        if self.sitl.heard(now_s):
+            self._say(_M.MAV_SEVERITY_NOTICE, f"SITL back at step {obs.step}: arm to move")
+
+    def _step_failed(self, obs: Observation, exc: Exception) -> Outbox:
+        """The control step raised: the numerical failsafe (said CRITICAL), a disarmed zero
+        command for the step, and the cause counted (on stderr once; the CRITICAL text is the
+        STATUSTEXT)."""
+        out = self.contain(STEP, f"control step {obs.step}", exc, say=False)
+        self.commander.numerical_fault(f"control step failed at step {obs.step}: "
+                                       f"{describe(exc)}")
+        self._restart_control()
+        out.to_sitl.append(actuator_message(obs.time_usec, np.zeros(2), False))
         return out
 
     def on_gcs_from(self, link: int, msg: MavlinkMessage, now_s: float) -> Outbox:
-        """A message from ground-station link `link`."""
+        """A message from ground-station link `link` (one that passed the link's checks: from
+        its peer, signed when signing is on). If handling it raises, it is contained."""
+        try:
+            return self._on_gcs(link, msg, now_s)
+        except Exception as exc:
+            return self.contain(MESSAGE, f"{msg.get_type()} from link {link}", exc)
+
+    def _on_gcs(self, link: int, msg: MavlinkMessage, now_s: float) -> Outbox:
         out = Outbox()
         msg_type = msg.get_type()
-        if msg_type == "HEARTBEAT" and msg.type == _M.MAV_TYPE_GCS:
+        if msg_type == "HEARTBEAT" and self._is_my_gcs(msg):
             silent_s = self.gcs.heard(now_s)
             if silent_s is not None:
                 self.commander.on_gcs_back(silent_s)
-        on_message = self._on_message.get(msg_type)
+        on_message = self._routes.on_message.get(msg_type)
         try:
             if on_message is not None:
                 on_message(msg, now_s)
             else:
-                for endpoint in self._endpoints:
+                for endpoint in self._routes.endpoints:
                     for reply in endpoint.handle(msg, now_s, link):
                         if (msg_type, reply.get_type()) in endpoint.to_every_link:
                             out.broadcast.append(reply)
@@ -206,7 +208,22 @@ class AutopilotNode:
         out.extend(self._take_pending())
         return out
 
+    def _is_my_gcs(self, msg: MavlinkMessage) -> bool:
+        """The ground station this vehicle serves, whose HEARTBEAT the failsafe's clock follows:
+        a ground station's (MAV_TYPE_GCS) from system SYSID_MYGCS, as in ArduPilot."""
+        return (msg.type == _M.MAV_TYPE_GCS
+                and msg.get_srcSystem() == round(self.params["SYSID_MYGCS"]))
+
     def tick(self, now_s: float) -> Outbox:
+        """Streams, failsafe clocks, upload retries; a tick that raises is contained, and the
+        next waits TICK_RETRY_S."""
+        try:
+            return self._tick(now_s)
+        except Exception as exc:
+            self._tick_hold_s = now_s + TICK_RETRY_S
+            return self.contain(TICK, "tick", exc)
+
+    def _tick(self, now_s: float) -> Outbox:
         silent_s = self.sitl.check(now_s, self.params["FS_SITL_TMO"])
         if silent_s is not None:
             self.commander.on_sitl_lost(silent_s)
@@ -220,9 +237,26 @@ class AutopilotNode:
 
     def next_deadline(self) -> float:
         """When `tick` next has something to do (the I/O loop need not call it before)."""
-        return min(self.streams.next_deadline(), self.mission_server.next_deadline(),
-                   self.sitl.deadline_s(self.params["FS_SITL_TMO"]),
-                   self.gcs.deadline_s(self.params["FS_GCS_TMO"]))
+        return max(self._tick_hold_s, min(
+            self.streams.next_deadline(), self.mission_server.next_deadline(),
+            self.sitl.deadline_s(self.params["FS_SITL_TMO"]),
+            self.gcs.deadline_s(self.params["FS_GCS_TMO"])))
+
+    def contain(self, kind: str, where: str, exc: BaseException | str, *,
+                say: bool = True) -> Outbox:
+        """A fault contained (`wire.faults`), here or in the UDP shell: counted; its cause, if
+        new, for stderr (`Outbox.said`) and, with `say`, a STATUSTEXT to every link. Returns
+        what is pending to send."""
+        self._note_fault(kind, where, exc, say=say)
+        return self._take_pending()
+
+    def _note_fault(self, kind: str, where: str, exc: BaseException | str, *,
+                    say: bool = True) -> None:
+        line = self.faults.record(kind, where, exc)
+        if line is not None:
+            self._pending.said.append(line)
+            if say:
+                self._say(_M.MAV_SEVERITY_WARNING, line)
 
     def on_sitl_fault(self, step: int) -> Outbox:
         """The SITL could not integrate `step` (SIM_FAULT): it kept its state; so do we."""
@@ -239,49 +273,39 @@ class AutopilotNode:
     # --- control -----------------------------------------------------------------------------
 
     def _control(self, obs: Observation, now_s: float) -> Outbox:
-        ctrl, cmd = self.controller, self.commander
+        ctrl, cmd, missions = self.controller, self.commander, self.mission_server
         ref = self._reference(obs)
-        f, control, next_state = np.zeros(2), None, self.state
-        if cmd.armed and cmd.mode == MODE_MANUAL:
-            f = np.clip(self.sticks.at(now_s) * self.full_scale, -ctrl.cfg.limits,
-                        ctrl.cfg.limits)
-        elif cmd.armed and ref is not None:
-            # the law on plain floats; its arrays (ControlOutput) only for the per-step record
-            result = ctrl.step_result(obs.eta, obs.nu_r, ref, self.state, self.dt_us * 1e-6)
-            f, control = np.array(result.f), (ref, result)
-            next_state = IntegralState(np.array(result.E_next))
-            trouble = force_trouble(result.f)
-            if trouble is not None:
-                cmd.numerical_fault(f"{trouble} at step {obs.step}")
-                f, control, next_state = np.zeros(2), None, self.state
-        actuator = actuator_message(obs.time_usec, f / self.full_scale, cmd.armed)
-        self._answer = Answer(obs.step, cmd.armed, actuator, next_state)
-        if cmd.armed:
-            cmd.last_armed_step = obs.step
-        self.steps_computed += 1
-        missions = self.mission_server
         status = {
             "mission_time_s": 0.0 if cmd.mission is None else cmd.mission.time_s(obs.step),
             "mission_seq": missions.current_seq, "mission_state": missions.mission_state(),
             "law": LAW_NAMES.index(ctrl.law), "mode": cmd.mode, "armed": cmd.armed}
-        psi_unwrapped = self._psi_unwrapped
-
-        def record() -> MavlinkMessage:
-            ran = None if control is None else (control[0], output_of(control[1])[0])
-            return telemetry_message(
-                obs, psi_unwrapped_rad=psi_unwrapped, hand_m=hand_point(
-                    obs.eta, ctrl.cfg.hand_point_l_m), f=f, s_f=ctrl.cfg.s_f,
-                diag=ctrl.diagnostics(obs.eta[2], obs.nu_r), control=ran, status=status)
-
+        step = control_step(
+            obs, ref, controller=ctrl, armed=cmd.armed,
+            sticks=self.sticks.at(now_s) if cmd.mode == MODE_MANUAL else None,
+            full_scale=self.full_scale, state=self.state, dt_us=self.dt_us, status=status,
+            psi_unwrapped_rad=self._psi_unwrapped, on_fault=cmd.numerical_fault)
+        # armed as the commander now says (a law's fault in this step has disarmed)
+        actuator = actuator_message(obs.time_usec, step.f / self.full_scale, cmd.armed)
+        self._answer = Answer(obs.step, cmd.armed, actuator, step.next_state)
+        if cmd.armed:
+            cmd.last_armed_step = obs.step
+        self.steps_computed += 1
         if self.defer_records:
-            self._records.append(record)
+            self._records.append(step.record)
             return Outbox(to_sitl=[actuator])
-        return Outbox(to_sitl=[actuator], telemetry=[record()])
+        return Outbox(to_sitl=[actuator], telemetry=[step.record()])
 
     def take_records(self) -> Outbox:
-        """The per-step records of the steps answered since the last call (`defer_records`)."""
+        """The per-step records of the steps answered since the last call (`defer_records`);
+        one that cannot be built is contained."""
         records, self._records = self._records, []
-        return Outbox(telemetry=[build() for build in records])
+        out = Outbox()
+        for build in records:
+            try:
+                out.telemetry.append(build())
+            except Exception as exc:
+                out.extend(self.contain(ENCODE, "per-step record", exc))
+        return out
 
     def _reference(self, obs: Observation) -> Reference | None:
         cmd = self.commander
@@ -299,10 +323,9 @@ class AutopilotNode:
 
     def _check_mission(self, items: tuple[MissionItem, ...]) -> int:
         """The server's validator: the plan is built once, here, for `_take_mission`."""
-        eta = self.model.start_eta if self.last_obs is None else self.last_obs.eta
         try:
             self._offered = accept_mission(items, self.model, self.params, self.origin,
-                                           hand_point(eta, self.controller.cfg.hand_point_l_m))
+                                           self._here())
         except MissionRejected as exc:
             self._offered = None
             self._say(_M.MAV_SEVERITY_WARNING, f"Mission refused: {exc.reason}")
@@ -322,21 +345,9 @@ class AutopilotNode:
 
     def _on_param_change(self, name: str, value: float) -> None:
         """Everything a value changes is built first: a refusal leaves nothing half-applied."""
-        try:
-            controller = controller_from_params(self.params.values(), self.model)
-        except ValueError as exc:
-            raise ParamRejected(str(exc)) from exc
-        plan = self.commander.plan
-        if name in ("WP_SPEED", "LIM_SURGE_N"):
-            problem = speed_problem(self.model, self.params)
-            if problem is not None:
-                raise ParamRejected(problem)
-            if self.mission_server.items:
-                try:  # the mission stored is flown at the new speed, within the new top speed
-                    plan = plan_for(self.mission_server.items, self.model, self.params,
-                                    self.origin)
-                except MissionRejected as exc:
-                    raise ParamRejected(f"the mission stored: {exc.reason}") from exc
+        controller, plan = after_change(name, self.params.values(), self.model,
+                                        self.mission_server.items, self.origin,
+                                        self.commander.plan)
         self.controller, self.commander.plan = controller, plan
         self._say(_M.MAV_SEVERITY_INFO, f"{name} = {value:g}")
         for warning in controller.stability_warnings():
@@ -352,11 +363,19 @@ class AutopilotNode:
             dt_us=self.dt_us, obs=self.last_obs, sitl_lost=self.sitl.lost, rx=self.rx,
             fault=cmd.fault, mission_items=len(missions.items), mission_seq=missions.current_seq,
             mission_running=cmd.mission is not None,
-            mission_complete=cmd.mission is not None and cmd.mission.complete)
+            mission_complete=cmd.mission is not None and cmd.mission.complete,
+            faults=tuple(self.faults.nonzero()))
+
+    def _here(self) -> np.ndarray:
+        """The hand point a target's or a first waypoint's distance is measured from: the last
+        observation's, else the start pose's."""
+        eta = self.model.start_eta if self.last_obs is None else self.last_obs.eta
+        return hand_point(eta, self.controller.cfg.hand_point_l_m)
 
     def _situation(self) -> Situation:
         return Situation(obs=self.last_obs, sitl_lost=self.sitl.lost, dt_us=self.dt_us,
-                         hand_point_l_m=self.controller.cfg.hand_point_l_m)
+                         hand_point_l_m=self.controller.cfg.hand_point_l_m,
+                         here_ned_m=self._here())
 
     def _restart_control(self) -> None:
         """Integral state from zero, this step computed afresh (new mission, mode, arming...)."""

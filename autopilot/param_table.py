@@ -19,7 +19,12 @@ from autopilot.controller import TrackingController, make_controller
 from autopilot.gcs_watch import GcsAction
 from autopilot.laws import LAWS, law_named, law_of_code
 from autopilot.laws.settings import Gains
-from autopilot.mavlink.params import ParamSpec, ParamStore, ValueCheck
+from autopilot.mavlink.params import ParamRejected, ParamSpec, ParamStore, ValueCheck
+from autopilot.mission_acceptance import plan_for, speed_problem
+from wire.errors import MissionRejected
+from wire.geo import GeoOrigin
+from wire.mission_items import MissionItem
+from wire.planner import MissionPlan
 from wire.vehicle import (
     HAND_POINT_L,
     SCALING_S_F,
@@ -83,6 +88,10 @@ def param_specs(
         ParamSpec("FS_GCS_TMO", 5.0, 0.5, 120.0, "s",
                   "ground-station-loss failsafe: no ground-station HEARTBEAT for this long "
                   "(wall clock), once one has been heard"),
+        ParamSpec("SYSID_MYGCS", 255.0, 1, 255, "",
+                  "the ground station this vehicle serves (ArduPilot's SYSID_MYGCS): only its "
+                  "HEARTBEATs (MAV_TYPE_GCS from this system id) keep the ground-station-loss "
+                  "failsafe quiet", whole=True),
         ParamSpec("MIS_DIST_1WP", 1000.0, 0.0, 1e6, "m",
                   "a mission whose first waypoint is farther than this from the vehicle is "
                   "refused; 0 = no limit"),
@@ -98,6 +107,27 @@ def controller_from_params(values: Mapping[str, float], model: Vehicle) -> Track
         limits=np.array([values["LIM_SURGE_N"], values["LIM_YAW_NM"]]),
         s_f=values["CTRL_SF"],
     )
+
+
+def after_change(name: str, values: Mapping[str, float], model: Vehicle,
+                 items: tuple[MissionItem, ...], origin: GeoOrigin,
+                 plan: MissionPlan | None) -> tuple[TrackingController, MissionPlan | None]:
+    """The controller and the stored mission's plan once parameter `name` has its new value
+    (in `values`); ParamRejected if either cannot be built, so nothing is half-applied."""
+    try:
+        controller = controller_from_params(values, model)
+    except ValueError as exc:
+        raise ParamRejected(str(exc)) from exc
+    if name in ("WP_SPEED", "LIM_SURGE_N"):
+        problem = speed_problem(model, values)
+        if problem is not None:
+            raise ParamRejected(problem)
+        if items:
+            try:  # the mission stored is flown at the new speed, within the new top speed
+                plan = plan_for(items, model, values, origin)
+            except MissionRejected as exc:
+                raise ParamRejected(f"the mission stored: {exc.reason}") from exc
+    return controller, plan
 
 
 def gain_values(gains: Gains) -> dict[str, float]:

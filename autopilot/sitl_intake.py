@@ -4,7 +4,9 @@ ODOMETRY the control step takes, once the step and the full scale are known.
 
 `SitlIntake.feed` turns one message into what the node does with it; the UDP shell only sends
 what comes back and prints what is to be said. A SITL of another actuator scale is refused
-(`SitlRefused`): its commands would be scaled wrongly.
+(`SitlRefused`): its commands would be scaled wrongly. A message that cannot be taken (a step
+DT_US <= 0, a pace that is no speed, an ODOMETRY of the wrong form) is refused with a text: the
+node contains it (counted in ERR_MSG, said once per cause on stderr and in a STATUSTEXT).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from autopilot.node import AutopilotNode
 from autopilot.outbox import Outbox
 from wire.codec import MavlinkMessage
 from wire.errors import MessageError
+from wire.faults import MESSAGE
 from wire.messages import (
     Observation,
     decode_odometry,
@@ -71,6 +74,8 @@ class SitlIntake:
         if is_dt_message(msg):
             if msg.value == self.dt_us:
                 return Fed()
+            if msg.value <= 0:  # a step that is no step: the step known (if any) stands
+                return self._refused("DT_US", f"step {msg.value} us refused: it must be > 0")
             self.dt_us = int(msg.value)
             self._node.set_dt_us(self.dt_us)
             return Fed(said=f"SITL step {self.dt_us * 1e-6:g} s")
@@ -78,7 +83,7 @@ class SitlIntake:
             try:
                 self._node.sitl.set_speed(float(msg.value))
             except ValueError as exc:
-                return Fed(said=f"ignored SITL message: {exc}")
+                return self._refused("SIM_SPEED", str(exc))
             return Fed()
         if msg.get_type() != "ODOMETRY" or not self.ready:
             return Fed()  # not before the step and the actuator scale are known
@@ -86,4 +91,7 @@ class SitlIntake:
         try:
             return Fed(obs=decode_odometry(msg, self.dt_us))
         except MessageError as exc:
-            return Fed(said=f"ignored SITL message: {exc}")
+            return self._refused("ODOMETRY", str(exc))
+
+    def _refused(self, what: str, why: str) -> Fed:
+        return Fed(out=self._node.contain(MESSAGE, f"SITL {what}", why))

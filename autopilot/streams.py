@@ -95,10 +95,11 @@ class Streams:
             due = [key for (i, key), t in self._due.items() if i == msg_id and t <= now_s]
             if not due:
                 continue
+            for link in due:  # rescheduled first: a builder that raises is not retried at once
+                self._due[(msg_id, link)] = now_s + self._interval_us(msg_id, link) / 1e6
             snap = status() if snap is None else snap
             msgs = BUILDERS[msg_id](snap)
             for link in due:
-                self._due[(msg_id, link)] = now_s + self._interval_us(msg_id, link) / 1e6
                 if link is not None:
                     out.to_link += [(link, msg) for msg in msgs]
                 elif skip := self._own_schedule(msg_id):

@@ -36,3 +36,4 @@ class VehicleStatus:
     mission_seq: int = 0  # its current item
     mission_running: bool = False  # a mission engine runs the stored mission
     mission_complete: bool = False  # ... and has reached its end
+    faults: tuple[tuple[str, int], ...] = ()  # (kind, count) of the faults contained so far

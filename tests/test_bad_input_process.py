@@ -275,7 +275,7 @@ def test_a_non_finite_guided_target_is_refused_and_the_loop_goes_on(vehicle, bad
     conn.send(m.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, m.MAV_FRAME_LOCAL_NED, 0b110111111000, bad, 6.0, 0.0,
         0, 0, 0, 0, 0, 0, 0, 0))
-    wait_text(conn, texts, since, r"^position target: .*must be finite")
+    wait_text(conn, texts, since, r"^position target refused: .*must be finite")
     after = newest[0]
     last: list[MavlinkMessage] = []
 

@@ -87,7 +87,9 @@ def test_a_law_reads_exactly_the_parameters_its_entry_names(law: str) -> None:
         if name == "CTRL_TYPE":
             continue  # chooses the law itself
         if spec.whole:
-            value = 1.0 - spec.default  # the switches CTRL_EQ42, CTRL_AW, FS_GCS_ENABLE: 0 <-> 1
+            # another whole value in range: the switches CTRL_EQ42, CTRL_AW, FS_GCS_ENABLE to
+            # their other state, SYSID_MYGCS to another system id
+            value = float(spec.min) if spec.default != spec.min else float(spec.max)
         else:
             value = spec.default * 0.5 if spec.default * 0.5 >= spec.min else spec.default * 1.5
         changed = controller_for(law, file, values={name: value}).consts

@@ -7,9 +7,10 @@ not decided here: the caller supplies a registry
 Unknown commands are acked MAV_RESULT_UNSUPPORTED; a callback that raises ``CommandRejected`` gets
 an ACK with its result and a STATUSTEXT with its reason; one that raises ``ValueError`` or
 ``ArithmeticError`` (a parameter it could not convert, e.g. ``int(NaN)``) gets MAV_RESULT_DENIED
-the same way. The callback also learns the link the
-command came in on (``handle(..., link=)``), for commands that act on that link only (MAVLink's
-MAV_CMD_SET_MESSAGE_INTERVAL). A retransmission (COMMAND_LONG with
+the same way, and one that raises anything else (a bug) MAV_RESULT_FAILED, the fault told to
+``on_fault``: every command is acked once, whatever its callback does. The callback also learns
+the link the command came in on (``handle(..., link=)``), for commands that act on that link
+only (MAVLink's MAV_CMD_SET_MESSAGE_INTERVAL). A retransmission (COMMAND_LONG with
 ``confirmation`` > 0 and the same command and parameters, from the same sender, shortly after) is
 acked again with the first result without running the callback twice.
 
@@ -25,6 +26,7 @@ from dataclasses import dataclass, replace
 from typing import Protocol
 
 from autopilot.message_builders import statustext_message
+from wire.bounded import RecentMap
 from wire.codec import MavlinkMessage, addressed_to, enum_name, mavlink
 from wire.errors import WireError
 
@@ -40,6 +42,7 @@ __all__ = [
 ]
 
 
+SENDERS_MAX = 64  # senders whose last command is kept for retransmissions
 _VALID_RESULTS = frozenset(
     v for v in mavlink.enums["MAV_RESULT"] if v != mavlink.MAV_RESULT_ENUM_END
 )
@@ -125,12 +128,16 @@ class CommandHandler:
         registry: Mapping[int, CommandCallback],
         *,
         duplicate_window_s: float = 3.0,
+        on_fault: Callable[[str, Exception], None] | None = None,
     ) -> None:
+        self._on_fault = on_fault
         self._system_id = system_id
         self._component_id = component_id
         self._registry = dict(registry)
         self._duplicate_window_s = duplicate_window_s
-        self._last: dict[tuple[int, int], _Answered] = {}
+        # the last answer per sender (system, component), for retransmissions; a sender's ids
+        # are its own to choose, so the table is bounded (least recently heard dropped first)
+        self._last: RecentMap[tuple[int, int], _Answered] = RecentMap(SENDERS_MAX)
 
     def handle(
         self, msg: MavlinkMessage, now_s: float, *, link: int | None = None
@@ -180,6 +187,10 @@ class CommandHandler:
                 )
             )
             return CommandOutcome(refusal.result)
+        except Exception as exc:  # a bug in the callback: FAILED, acked all the same
+            if self._on_fault is not None:
+                self._on_fault(f"{_short_cmd_name(params.command)}", exc)
+            return CommandOutcome(mavlink.MAV_RESULT_FAILED)
         outcome = returned if isinstance(returned, CommandOutcome) else CommandOutcome(returned)
         if outcome.result not in _VALID_RESULTS:
             raise WireError(
