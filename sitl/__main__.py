@@ -2,17 +2,22 @@
 
 Listens on UDP (default 127.0.0.1:4560, PX4's simulator port). The first autopilot that sends a
 datagram is the peer; from then on every step's state goes to it (see `sitl.lockstep`).
+What raises in one receive, one message's handling or one message's encoding is contained
+(`wire.faults`): counted, said once per cause on stderr, the counts in the stop line; the loop
+goes on. Exits 0 after --max-steps, 2 for a bad argument, 128 + N after signal N (143 SIGTERM,
+130 SIGINT).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import queue
 import select
 import sys
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,11 +32,12 @@ from wire.cli import (
     instance_system_id,
     join_negative_values,
 )
-from wire.codec import Codec, mavlink
+from wire.codec import Codec, MavlinkMessage, mavlink
 from wire.errors import MessageError, VehicleFileError
+from wire.faults import ENCODE, MESSAGE, RECEIVE, TIMESTAMP, FaultLog
 from wire.links import Address, LinkSpec, UdpLink, spin_for
 from wire.messages import dt_to_usec
-from wire.shutdown import stop_requested_flag
+from wire.shutdown import StopFlag, stop_requested_flag
 from wire.signing import Signing, refusal_message
 from wire.vehicle import Vehicle, load_vehicle
 
@@ -79,6 +85,8 @@ class _Setup:
     sim: LockstepSimulator
     dt_s: float
     signing: Signing | None
+    # the signing timestamp saver's failures, told from its thread, contained by the loop
+    save_failures: queue.SimpleQueue[str] = field(default_factory=queue.SimpleQueue)
 
 
 def _setup(args: argparse.Namespace) -> _Setup:
@@ -99,7 +107,8 @@ def _setup(args: argparse.Namespace) -> _Setup:
         field.advance(dt_s)
         return value
 
-    signing = (Signing.from_key_file(args.signing_key_file)
+    save_failures: queue.SimpleQueue[str] = queue.SimpleQueue()
+    signing = (Signing.from_key_file(args.signing_key_file, on_save_failed=save_failures.put)
                if args.signing_key_file is not None else None)
     sim = LockstepSimulator(
         initial_state(vehicle, args.start), dt_us,
@@ -107,7 +116,7 @@ def _setup(args: argparse.Namespace) -> _Setup:
                                              float(v[1]), dt_s), current_at,
         vehicle.limits, speed=args.speed, publish_truth=bool(args.truth),
     )
-    return _Setup(vehicle, sim, dt_s, signing)
+    return _Setup(vehicle, sim, dt_s, signing, save_failures)
 
 
 def _say(text: str) -> None:
@@ -121,6 +130,8 @@ class _Shell:
                  truth: list[Address]) -> None:
         self.sim = setup.sim
         self.truth = truth
+        self.faults = FaultLog()
+        self.save_failures = setup.save_failures
         self.outgoing: list[Outgoing] = []
         self.watch = AutopilotWatch(PEER_TIMEOUT_S)  # says when the autopilot falls silent
         self.last_sent_s = -math.inf  # when a state last went out
@@ -132,7 +143,7 @@ class _Shell:
                             on_refused=self._on_refused,
                             on_signing_refused=lambda addr, verdict: print(
                                 refusal_message("sitl", verdict, addr), file=sys.stderr,
-                                flush=True))
+                                flush=True), on_too_many=_say)
 
     def _on_peer(self, addr: Address) -> None:
         _say(f"autopilot at {addr[0]}:{addr[1]}")
@@ -153,14 +164,41 @@ class _Shell:
             timeout = 0.0
         return min(timeout, 0.5)
 
+    def contain(self, kind: str, where: str, exc: BaseException | str) -> None:
+        """Count a fault; say its cause on stderr the first time."""
+        line = self.faults.record(kind, where, exc)
+        if line is not None:
+            _say(line)
+
+    def _send_one(self, msg: MavlinkMessage, to: Sequence[Address] | None = None,
+                  now: float | None = None) -> bool:
+        """Send (or, with `to`, queue) one message; one that cannot be encoded is contained."""
+        try:
+            if to is None:
+                self.link.send(msg)
+            else:
+                self.link.queue_to(msg, to, now if now is not None else time.monotonic())
+        except Exception as exc:
+            self.contain(ENCODE, f"{msg.get_type()}", exc)
+            return False
+        return True
+
     def _receive(self) -> None:
         link = self.link
-        for msg in (msgs := link.receive(1)):  # one a turn: no failed read a step
-            self.outgoing.append(self.sim.on_message(msg, time.monotonic()))
+        try:
+            msgs = link.receive(1)  # one a turn: no failed read a step
+        except Exception as exc:
+            self.contain(RECEIVE, "receive", exc)
+            msgs = []
+        for msg in msgs:
+            try:
+                self.outgoing.append(self.sim.on_message(msg, time.monotonic()))
+            except Exception as exc:  # a bug in the lockstep: that message only
+                self.contain(MESSAGE, f"{msg.get_type()}", exc)
         for out in self.outgoing:  # the next state at once, before the bookkeeping
             for msg in out.to_autopilot:
-                link.send(msg)
-                self.last_sent_s = time.monotonic()
+                if self._send_one(msg):
+                    self.last_sent_s = time.monotonic()
             out.to_autopilot.clear()
         back_s = self.watch.heard(time.monotonic()) if msgs else None
         if back_s is not None:
@@ -185,21 +223,27 @@ class _Shell:
             for text in out.said:
                 print(f"sitl: {text}", file=sys.stderr)
             for msg in out.to_autopilot:
-                self.link.send(msg)
+                self._send_one(msg)
             for msg in out.to_truth:  # per-step records: queued, several to a datagram
-                self.link.queue_to(msg, self.truth, now)
+                self._send_one(msg, self.truth, now)
         self.outgoing.clear()
         self.link.flush(now)
+        while not self.save_failures.empty():  # told from the saver's thread
+            self.contain(TIMESTAMP, "signing timestamp not saved", self.save_failures.get())
 
-    def run(self, stop_requested: Callable[[], bool], max_steps: int | None) -> None:
-        while not stop_requested():
+    def run(self, stop: StopFlag, max_steps: int | None) -> None:
+        """Serve until a signal (its wake-up socket ends a wait at once) or `max_steps`."""
+        while not stop():
             if max_steps is not None and self.sim.k >= max_steps:
                 break
             try:
-                readable, _, _ = select.select([self.link.sock], [], [], self._timeout_s())
+                readable, _, _ = select.select([self.link.sock, stop.wakeup], [], [],
+                                               self._timeout_s())
             except InterruptedError:
                 continue
-            if readable:
+            if stop.wakeup in readable:
+                stop.drain()
+            if self.link.sock in readable:
                 self._receive()
             self._keep_time()
             self._send()
@@ -221,20 +265,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sitl: cannot listen on {args.listen[0]}:{args.listen[1]}: {exc.strerror}",
               file=sys.stderr)
         return 2
-    stop_requested = stop_requested_flag()
+    stop = stop_requested_flag()
     host, port = shell.link.address
     sim = setup.sim
     _say(f"{setup.vehicle.name} listening on {host}:{port}, dt {setup.dt_s} s, "
          f"speed {args.speed}")
     try:
-        shell.run(stop_requested, args.max_steps)
+        shell.run(stop, args.max_steps)
     finally:
         shell.link.close()
         if setup.signing is not None:
             setup.signing.close()  # the last timestamp, for the next start
+            while not setup.save_failures.empty():
+                _say(f"signing timestamp not saved: {setup.save_failures.get()}")
+        faults = ", ".join(f"ERR_{kind} {n}" for kind, n in shell.faults.nonzero())
+        ignored = sim.stats.ignored_commands
         _say(f"stopped at step {sim.k} (t = {sim.k * setup.dt_s:.2f} s), "
-             f"{sim.stats.resends} resends{sim.stats.latency_text()}")
-    return 0
+             f"{sim.stats.resends} resends{sim.stats.latency_text()}"
+             + (f"; {ignored} commands ignored" if ignored else "")
+             + (f"; faults contained: {faults}" if faults else ""))
+    return stop.exit_code  # 143 after SIGTERM, 130 after SIGINT (wire.shutdown)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,10 @@ reports itself disarmed (the vehicle rests at its start until it is armed, and a
 that a mission starts from the same state however long the ground station took to upload it.
 A datagram lost in either direction shows as silence: after `resend_after_s` the state is sent
 again, and the autopilot answers a repeated step with the command it already computed. A step
-whose result is not finite is not taken: the state stays, SIM_FAULT says which step failed, and
-the same state goes out again (never NaN).
+whose result is not finite, or beyond float32's range (ODOMETRY's fields), or whose integration
+raised an arithmetic error, is not taken: the state stays, SIM_FAULT says which step failed, and
+the same state goes out again (never NaN, never a state that cannot be sent). A command that
+cannot be decoded is dropped, counted (`LockstepStats.ignored_commands`), and said once.
 Time is passed in (wall-clock seconds); nothing here reads a clock or touches a socket.
 """
 
@@ -20,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl.latency_histogram import LatencyHistogram
-from wire.codec import MavlinkMessage
+from wire.codec import FLOAT32_MAX, MavlinkMessage
 from wire.errors import MessageError
 from wire.messages import (
     ActuatorCommand,
@@ -38,7 +40,8 @@ from wire.records import TRUTH
 class LockstepStats:
     resends: int = 0
     stale_commands: int = 0
-    faults: int = 0  # steps refused because their result was not finite
+    faults: int = 0  # steps refused: their result was not finite or beyond float32, or raised
+    ignored_commands: int = 0  # HIL_ACTUATOR_CONTROLS that could not be decoded
     # wall time from a state's send to the command that answers it (the autopilot's control
     # step plus two trips over the link), armed steps only
     command_latency: LatencyHistogram = field(default_factory=LatencyHistogram)
@@ -82,8 +85,12 @@ class LockstepSimulator:
         paused_interval_s: float = 0.05,
         publish_truth: bool = True,
     ) -> None:
-        if not speed >= 0:  # also refuses NaN, whose pacing deadline would never come
-            raise ValueError(f"speed must be >= 0 (0 = as fast as possible), got {speed}")
+        if not 0 <= speed <= FLOAT32_MAX:  # NaN's pacing deadline would never come
+            raise ValueError(f"speed must be >= 0 (0 = as fast as possible) and within "
+                             f"float32 (SIM_SPEED), got {speed}")
+        if not sendable(x0):
+            raise ValueError(f"start state must be finite and within float32 (ODOMETRY), "
+                             f"got {list(map(float, x0))}")
         self.x = np.array(x0, dtype=float)
         self.k = 0
         self.dt_us = dt_us
@@ -117,7 +124,10 @@ class LockstepSimulator:
         try:
             cmd = decode_actuator(msg)
         except MessageError as exc:
-            return Outgoing(said=[f"ignored command: {exc}"])
+            self.stats.ignored_commands += 1
+            first = self.stats.ignored_commands == 1
+            return Outgoing(said=[f"ignored command: {exc} (further ones counted, not said)"]
+                            if first else [])
         return self.on_command(cmd, now_s)
 
     def on_command(self, cmd: ActuatorCommand, now_s: float) -> Outgoing:
@@ -138,8 +148,11 @@ class LockstepSimulator:
         if self._current is None or self._current[0] != self.k:
             self._current = (self.k, self.current_fn(self.k))  # asked once per step, in order
         current = self._current[1]
-        x_next = self.step_fn(self.k, self.x, f, current)
-        if not all(map(math.isfinite, x_next)):
+        try:
+            x_next = self.step_fn(self.k, self.x, f, current)
+        except (ArithmeticError, ValueError):  # an overflow or a domain error in the plant
+            x_next = None
+        if x_next is None or not sendable(x_next):
             self.stats.faults += 1
             out.to_autopilot.append(fault_message(self.k))
             out.to_autopilot.extend(self._send_state(now_s).to_autopilot)
@@ -187,6 +200,11 @@ class LockstepSimulator:
             return Outgoing(to_autopilot=[state])
         return Outgoing(to_autopilot=[dt_message(self.dt_us), speed_message(self.speed),
                                       *full_scale_messages(self.limits), state])
+
+
+def sendable(x: Sequence[float]) -> bool:
+    """A state ODOMETRY can carry: every value finite and within float32's range."""
+    return all(math.isfinite(v) and abs(v) <= FLOAT32_MAX for v in map(float, x))
 
 
 class AutopilotWatch:

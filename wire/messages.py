@@ -36,12 +36,18 @@ FULL_SCALE_RTOL = 1e-6  # float32 carries ~7 significant digits
 _NAN_COVARIANCE = [math.nan] + [0.0] * 20  # MAVLink: first element NaN = covariance unknown
 
 
+DT_US_MAX = 2**31 - 1  # DT_US travels in NAMED_VALUE_INT.value, an int32
+
+
 def dt_to_usec(dt_s: float) -> int:
+    """A step in seconds as whole microseconds, 1 .. DT_US_MAX (what DT_US can carry)."""
     if not math.isfinite(dt_s):
         raise MessageError(f"dt must be a positive whole number of microseconds, got {dt_s}")
     dt_us = round(dt_s * 1e6)
     if dt_us <= 0 or abs(dt_us - dt_s * 1e6) > 1e-6:
         raise MessageError(f"dt must be a positive whole number of microseconds, got {dt_s}")
+    if dt_us > DT_US_MAX:
+        raise MessageError(f"dt must be at most {DT_US_MAX} us (DT_US is an int32), got {dt_s}")
     return dt_us
 
 
