@@ -23,7 +23,7 @@ import sys
 
 
 def _exit_quietly(signum: int, frame: object) -> None:
-    raise SystemExit(130)
+    raise SystemExit(128 + signum)  # the shell's status of a process stopped by it
 
 
 # Importing numpy, scipy and rerun below takes about a second; a Ctrl-C or SIGTERM meanwhile
@@ -34,14 +34,14 @@ for _sig in (signal.SIGINT, signal.SIGTERM):
 
 import argparse
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 
 from analysis.summary import INPUTS, format_table, summarize
 from groundstation.client import GroundStationError, VehicleConnection
 from groundstation.fleet import DEMO_SCENARIOS, fly_local_fleet, parse_fleet_spec, run_fleet
-from groundstation.interrupts import RunInterrupted, interruptible
+from groundstation.interrupts import RunInterrupted, exit_status, interruptible
 from groundstation.missions import MissionFileError, mission_from_argument
 from groundstation.paper import paper_json, paper_table, run_paper
 from groundstation.processes import ProcessError
@@ -56,8 +56,11 @@ from groundstation.recording import signal as table_signal
 from groundstation.session import print_progress, run_mission
 from groundstation.spawned_flight import fly
 from wire.cli import host_port, instance_api_port, instance_number, instance_system_id
+from wire.faults import TIMESTAMP, FaultLog
 from wire.modes import LAW_NAMES
 from wire.signing import Signing
+
+_WAIT_TURN_S = 0.5  # a wait for a child returns to Python this often (signal handlers run)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -126,14 +129,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def sweep(argv: Sequence[str]) -> int:
     """`python -m studies.sweep` as a child process (this layer may not import studies): its
-    output and exit status pass through; a Ctrl-C reaches it from the terminal, a SIGTERM is
-    passed on, and this process waits for it to stop."""
+    output and exit status pass through (a child stopped by signal N: 128 + N); a Ctrl-C
+    reaches it from the terminal, a SIGTERM is passed on, and this process waits for it to
+    stop, in waits that return to Python often enough for the handler to run whichever thread
+    the signal was given to."""
     import subprocess
 
     child = subprocess.Popen([sys.executable, "-m", "studies.sweep", *argv])
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, lambda signum, frame: child.terminate())
-    return child.wait()
+    while True:
+        try:
+            code = child.wait(timeout=_WAIT_TURN_S)
+        except subprocess.TimeoutExpired:
+            continue
+        return code if code >= 0 else exit_status(-code)
 
 
 def _print(summaries: list[dict[str, object]], as_json: bool, single: bool) -> None:
@@ -250,6 +260,19 @@ def run_command(args: argparse.Namespace, signing: Signing | None) -> None:
             print(paper_table(summaries))
 
 
+def _save_failed_teller() -> Callable[[str], None]:
+    """What the signing timestamp saver's thread calls on a failed save: said on stderr once
+    per cause (it is called from that thread alone), counted."""
+    faults = FaultLog()
+
+    def tell(text: str) -> None:
+        line = faults.record(TIMESTAMP, "signing timestamp not saved", text)
+        if line is not None:
+            print(f"groundstation: {line}", file=sys.stderr, flush=True)
+
+    return tell
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["sweep"] and argv[1:2] not in (["-h"], ["--help"]):
@@ -258,7 +281,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     signing: Signing | None = None
     try:
         if getattr(args, "signing_key_file", None) is not None:
-            signing = Signing.from_key_file(args.signing_key_file)
+            signing = Signing.from_key_file(args.signing_key_file,
+                                            on_save_failed=_save_failed_teller())
         if getattr(args, "connect", None) is not None:
             check_live_viewer(args.connect)  # before anything starts
         with interruptible():  # from here on a signal stops the command cleanly
@@ -266,7 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RunInterrupted as exc:
         kept = "" if exc.recording is None else f"; {exc.recording} is complete up to there"
         print(f"\ngroundstation: stopped by {exc}{kept}", file=sys.stderr)
-        return 130
+        return exc.exit_code  # 143 after SIGTERM, 130 after SIGINT
     except (MissionFileError, GroundStationError, ProcessError, OSError, ValueError) as exc:
         print(f"groundstation: {exc}", file=sys.stderr)
         return 1

@@ -6,6 +6,9 @@ httpx takes a transport (`Link`; `groundstation.memory_link.InMemoryLink` has no
 network, for tests). Every wait has a wall-clock deadline and fails with
 a `GroundStationError` naming what did not arrive; incoming messages are dispatched to the
 listeners registered with `on_message` as they come, so telemetry is never dropped by a wait.
+A listener that raises on one message (a frame from the vehicle it cannot take: a NaN step, a
+record of another layout) loses that message only: it is counted (`faults`, kept in the
+recording's run/info) and said once per cause on stderr, and the run and its recording go on.
 """
 
 from __future__ import annotations
@@ -14,13 +17,16 @@ import select
 import socket
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from typing import Protocol
 
+from groundstation.interrupts import wakeup_socket
 from groundstation.mission_client import MissionDownloader, MissionUploader
-from groundstation.statustext import TextJoiner
+from groundstation.statustext import TextHistory, TextJoiner
 from wire.codec import Codec, MavlinkMessage, decode_char_field, enum_name, mavlink
 from wire.errors import WireError
+from wire.faults import MESSAGE, RECEIVE, FaultLog
 from wire.links import LinkSpec, RxCounters, UdpLink
 from wire.mission_items import MissionItem
 from wire.records import FLOAT_ARRAY_MSG_ID
@@ -62,6 +68,7 @@ READY_STATES = frozenset({mavlink.MAV_STATE_STANDBY, mavlink.MAV_STATE_ACTIVE})
 
 GCS_HEARTBEAT_S = 1.0  # our HEARTBEAT's period, as MAVLink asks of every component
 VEHICLE_HOLD_S = 2.0  # a vehicle silent this long may be replaced by another (a restarted one)
+REFUSED_MAX = 64  # other senders on our ports remembered (`refused`), the oldest forgotten
 
 
 class VehicleConnection:
@@ -77,7 +84,8 @@ class VehicleConnection:
         """`system_id`: only that vehicle is ours (`--instance N`: N + 1); None: the first.
         `link`, `extra_links`: used instead of UDP links on `listen` and `extra_sockets`
         (each with its own codec, signing included)."""
-        self.refused: list[tuple[str, int]] = []  # other senders on our ports, in order
+        # other senders on our ports, in order (the last REFUSED_MAX)
+        self.refused: deque[tuple[str, int]] = deque(maxlen=REFUSED_MAX)
         self.system_id = system_id
         self.signing = signing  # MAVLink 2 signing on every socket (link ids 0, 1, ...); None: off
         # udpin links: bound here, answering the vehicle they hold
@@ -90,8 +98,9 @@ class VehicleConnection:
              for i, (name, addr) in enumerate((extra_sockets or {}).items())})
         self.extra_listeners: dict[str, list[Listener]] = {name: [] for name in self.extra}
         self.last_heartbeat: MavlinkMessage | None = None
-        self.statustexts: list[str] = []  # the vehicle's STATUSTEXTs, in arrival order
+        self.statustexts = TextHistory()  # the vehicle's STATUSTEXTs, in arrival order
         self._texts = TextJoiner()
+        self.faults = FaultLog()  # messages a listener could not take, receives that raised
         self.heard_s = time.monotonic()  # when the vehicle last spoke (or we began to listen)
         self._next_heartbeat_s = 0.0
         self.send_heartbeats = True  # off: a ground station that listens but is not heard
@@ -113,7 +122,9 @@ class VehicleConnection:
         ours = None if self.system_id is None or link_id != 0 else (
             lambda m: m.get_srcSystem() == self.system_id)
         link = UdpLink(LinkSpec("udpin", *listen), codec, peer_hold_s=VEHICLE_HOLD_S,
-                       on_refused=on_refused, on_signing_refused=on_signing_refused, adopt=ours)
+                       on_refused=on_refused, on_signing_refused=on_signing_refused, adopt=ours,
+                       on_too_many=lambda text: print(f"groundstation: {text}",
+                                                      file=sys.stderr, flush=True))
         return link
 
     @property
@@ -149,6 +160,10 @@ class VehicleConnection:
         return {"bad_datagrams": rx.bad_datagrams, "dropped_datagrams": rx.dropped_datagrams,
                 "signing_refused": rx.signing_refused}
 
+    def fault_counts(self) -> dict[str, int]:
+        """The faults contained (`faults`), by kind, those that counted one."""
+        return dict(self.faults.nonzero())
+
     # --- I/O ---------------------------------------------------------------------------------
 
     def send(self, msg: MavlinkMessage) -> None:
@@ -170,35 +185,56 @@ class VehicleConnection:
         return self._next_heartbeat_s - now
 
     def poll(self, timeout_s: float) -> list[MavlinkMessage]:
-        """Wait up to timeout_s for datagrams; dispatch and return the vehicle's messages."""
+        """Wait up to timeout_s for datagrams; dispatch and return the vehicle's messages. A
+        signal ends the wait at once (`groundstation.interrupts.wakeup_socket`)."""
         by_sock = {link.sock: (name, link)
                    for name, link in [(None, self.link), *self.extra.items()]}
         wait_s = min(timeout_s, self._heartbeat_due())
-        ready, _, _ = select.select(list(by_sock), [], [], max(0.0, wait_s))
+        ready = _select([*by_sock], max(0.0, wait_s))
         got: list[MavlinkMessage] = []
         for sock in ready:
             name, link = by_sock[sock]
-            for msg in link.receive():
+            try:
+                msgs = link.receive()
+            except Exception as exc:
+                self._fault(RECEIVE, f"receive on {name or 'the vehicle link'}", exc)
+                continue
+            for msg in msgs:
                 if name is None:
                     if self.system_id is not None and msg.get_srcSystem() != self.system_id:
                         continue  # another vehicle's (sent to our port before ours was heard)
                     self._dispatch_vehicle(msg)
                     got.append(msg)
                 else:
-                    for listener in self.extra_listeners[name]:
-                        listener(msg)
+                    self._to_listeners(self.extra_listeners[name], msg, name)
         return got
 
     def _dispatch_vehicle(self, msg: MavlinkMessage) -> None:
         self.heard_s = time.monotonic()
-        if msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_SUBMARINE:
-            self.last_heartbeat = msg
-            if self.target is None:
-                self.target = (msg.get_srcSystem(), msg.get_srcComponent())
-        if msg.get_type() == "STATUSTEXT":
-            self.statustexts += [text for _, text in self._texts.add(msg)]
-        for listener in self.listeners:
-            listener(msg)
+        try:
+            if msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_SUBMARINE:
+                self.last_heartbeat = msg
+                if self.target is None:
+                    self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+            if msg.get_type() == "STATUSTEXT":
+                self.statustexts += [text for _, text in self._texts.add(msg)]
+        except Exception as exc:
+            self._fault(MESSAGE, f"{msg.get_type()} from the vehicle", exc)
+        self._to_listeners(self.listeners, msg, "the vehicle")
+
+    def _to_listeners(self, listeners: Sequence[Listener], msg: MavlinkMessage,
+                      source: str) -> None:
+        """Each listener takes the message; one that raises loses this message only."""
+        for listener in list(listeners):
+            try:
+                listener(msg)
+            except Exception as exc:  # a signal's RunInterrupted is no Exception: it passes
+                self._fault(MESSAGE, f"{msg.get_type()} from {source}", exc)
+
+    def _fault(self, kind: str, where: str, exc: Exception) -> None:
+        line = self.faults.record(kind, where, exc)
+        if line is not None:
+            print(f"groundstation: {line}", file=sys.stderr, flush=True)
 
     def wait_for(self, predicate: Callable[[MavlinkMessage], bool], timeout_s: float,
                  what: str) -> MavlinkMessage:
@@ -323,10 +359,25 @@ class VehicleConnection:
             raise GroundStationError(f"{transfer.error}" + (f" (vehicle: {said})" if said else ""))
 
 
+def _select(socks: list[socket.socket], timeout_s: float) -> list[socket.socket]:
+    """The sockets readable within `timeout_s`; a signal's wake-up (drained here) ends the
+    wait too, whichever thread the kernel gave the signal to."""
+    wakeup = wakeup_socket()
+    ready, _, _ = select.select(socks if wakeup is None else [*socks, wakeup], [], [],
+                                timeout_s)
+    if wakeup is not None and wakeup in ready:
+        try:
+            while wakeup.recv(64):
+                pass
+        except (BlockingIOError, InterruptedError):
+            pass
+    return [sock for sock in ready if sock is not wakeup]
+
+
 def poll_connections(conns: Sequence[VehicleConnection], timeout_s: float) -> None:
     """Wait up to `timeout_s` for any of the connections, then let each take what it has."""
     socks = [link.sock for conn in conns for link in (conn.link, *conn.extra.values())]
     if socks:
-        select.select(socks, [], [], timeout_s)
+        _select(socks, timeout_s)
     for conn in conns:
         conn.poll(0.0)

@@ -334,6 +334,7 @@ def finish_recording(flight: Flight, wall_start: float) -> None:
     # what the links threw away: the vehicle's (its last RX_* report) and ours
     info["vehicle_rx"] = dict(run.facts.vehicle_rx)
     info["groundstation_rx"] = flight.conn.rx_counts()
+    info["groundstation_faults"] = flight.conn.fault_counts()  # messages it could not take
     info["wall_time_s"] = (time.monotonic() - wall_start if flight.wall_time_s is None
                            else flight.wall_time_s)
     recorder.log_run_info(info)

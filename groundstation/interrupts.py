@@ -11,16 +11,26 @@ ends, not lost.
 The handler itself decides, so a signal the interpreter has already caught but not yet handed
 to Python when a section begins is held as well. (Blocking it in the OS with pthread_sigmask
 would not do that, and every child started in a section would inherit the mask.)
+
+A signal the kernel delivers to another thread (Rerun's, the signing timestamp saver's) runs the
+handler only when the main thread next executes bytecode: `interruptible()` also routes every
+signal's wake-up to `wakeup_socket()`, which the connection's waits select on, so the main
+thread wakes at once. The command's exit status is `exit_status` of the signal (143 SIGTERM,
+130 SIGINT).
 """
 
 from __future__ import annotations
 
 import signal
+import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+from wire.shutdown import STOP_SIGNALS, exit_status, install_wakeup
+
+__all__ = ["STOP_SIGNALS", "RunInterrupted", "exit_status", "interruptible", "uninterrupted",
+           "wakeup_socket"]
 
 
 class RunInterrupted(BaseException):
@@ -32,6 +42,11 @@ class RunInterrupted(BaseException):
     def __init__(self, signal_name: str) -> None:
         super().__init__(signal_name)
         self.recording: Path | None = None
+
+    @property
+    def exit_code(self) -> int:
+        """The command's exit status: 128 + the signal's number (143 SIGTERM, 130 SIGINT)."""
+        return exit_status(signal.Signals[str(self)].value)
 
 
 class _Sections:
@@ -49,9 +64,27 @@ def _on_stop_signal(signum: int, frame: object) -> None:
     raise RunInterrupted(name)
 
 
+class _Wakeup:
+    """The socket pair every signal's wake-up byte goes to, once `interruptible()` has run."""
+
+    readable: socket.socket | None = None
+    written: socket.socket | None = None
+
+
+def wakeup_socket() -> socket.socket | None:
+    """Readable after any signal (once `interruptible()` has run; None before): a wait that
+    selects on it wakes at once, whichever thread took the signal. The reader drains it."""
+    return _Wakeup.readable
+
+
 @contextmanager
 def interruptible() -> Iterator[None]:
     """Turn SIGINT and SIGTERM into RunInterrupted for the block (main thread only)."""
+    if _Wakeup.readable is None:
+        _Wakeup.readable, _Wakeup.written = socket.socketpair()
+        _Wakeup.readable.setblocking(False)
+        _Wakeup.written.setblocking(False)
+        install_wakeup(_Wakeup.written)
     previous = {sig: signal.signal(sig, _on_stop_signal) for sig in STOP_SIGNALS}
     try:
         yield
