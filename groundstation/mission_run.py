@@ -11,7 +11,10 @@ and each, in step order, a row of the recording.
 - `SummaryInputs`: what the summary needs of every recorded step.
 
 A sample that never arrives is a gap: the recording's run/info says how many
-(`telemetry_lost`); duplicates are recorded once.
+(`telemetry_lost`); duplicates are recorded once. A record that cannot be one of the vehicle's
+steps (its step not a whole number in 0 .. 2^24, float32's exact integers, or its time_usec not
+step x DT_US, as the lockstep stamps every record) is refused (`SampleError`) before it touches
+the run: one garbled or forged frame must not move the reorder window and lose the recording.
 """
 
 from __future__ import annotations
@@ -40,6 +43,23 @@ REORDER_WINDOW_STEPS = 20
 VEHICLE_RX_NAMES = (RX_BAD, RX_DROP, RX_SIGN)
 CRITICAL_TEXT_WAIT_S = 0.5  # after a CRITICAL HEARTBEAT, for the STATUSTEXT that says why
 _RUNNING = (mavlink.MISSION_STATE_ACTIVE, mavlink.MISSION_STATE_COMPLETE)
+STEP_MAX = 2**24  # a record's step travels as float32: whole numbers are exact up to here
+
+
+class SampleError(ValueError):
+    """A per-step record that cannot be the vehicle's step (the module's docstring)."""
+
+
+def sample_step(values: Mapping[str, float], dt_us: float | None) -> int:
+    """The step of a decoded record, checked; SampleError says why it is not one."""
+    raw = values["step"]
+    if not (0 <= raw < STEP_MAX and raw == int(raw)):  # also refuses NaN
+        raise SampleError(f"step {raw!r} is not a whole number in 0 .. 2^24")
+    step = int(raw)
+    if dt_us and values["time_usec"] != round(step * dt_us):
+        raise SampleError(f"time_usec {values['time_usec']} is not step {step} x DT_US "
+                          f"{dt_us:g}")
+    return step
 
 
 def planned_steps(plan: MissionPlan | None, dt_us: int) -> int:
@@ -236,7 +256,7 @@ class MissionRun:
             self.facts.take(msg)
 
     def _on_telemetry(self, msg: MavlinkMessage, sample: dict[str, float]) -> None:
-        step = round(sample["step"])
+        step = sample_step(sample, self.facts.constants.get(DT_NAME))
         bounds, buffer = self.bounds, self.buffer
         self.t_now_s = msg.time_usec * 1e-6
         buffer.newest_step = max(buffer.newest_step, step)
@@ -260,7 +280,7 @@ class MissionRun:
     def on_truth(self, msg: MavlinkMessage) -> None:
         if TRUTH.matches(msg):
             values = TRUTH.decode(msg)
-            self.buffer.truth[round(values["step"])] = values
+            self.buffer.truth[sample_step(values, self.facts.constants.get(DT_NAME))] = values
 
     @property
     def done(self) -> bool:

@@ -334,7 +334,7 @@ def test_a_guided_target_needing_a_position_without_one_says_why(no_sitl) -> Non
     conn.send(m.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, m.MAV_FRAME_LOCAL_OFFSET_NED, 0b110111111000, 5.0, 0.0, 0.0,
         0, 0, 0, 0, 0, 0, 0, 0))
-    wait_text(conn, texts, since, r"^position target: .*no SITL data yet")
+    wait_text(conn, texts, since, r"^position target refused: .*no SITL data yet")
 
 
 def test_every_command_gets_exactly_one_ack(no_sitl) -> None:

@@ -212,7 +212,7 @@ def test_a_signal_mid_run_leaves_a_complete_readable_recording(tmp_path: Path,
     assert len(children) >= 2  # the SITL and the autopilot
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130  # the shell's convention for "stopped by a signal"
+    assert proc.returncode == 128 + signum  # the shell's status of a process stopped by it
     assert f"stopped by {signal.Signals(signum).name}; {out} is complete".encode() in err
     _, alive = psutil.wait_procs(children, timeout=10)
     assert not alive  # the ground station stopped its children on the way out
@@ -281,7 +281,7 @@ def test_a_signal_before_the_mission_stops_the_children_too(tmp_path: Path) -> N
     assert len(children) == 2, "the demo did not start the SITL and the autopilot"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 128 + signal.SIGTERM, err
     assert b"stopped by SIGTERM" in err
     _, alive = psutil.wait_procs(children, timeout=10)
     assert not alive
@@ -305,7 +305,7 @@ def test_ctrl_c_while_the_ground_station_is_still_importing_exits_quietly(
         time.sleep(0.001)  # a bounded poll for that moment
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert proc.returncode == 128 + signal.SIGINT
     assert b"Traceback" not in err and b"KeyboardInterrupt" not in err, err
     # it came during the imports (about a second; the poll above looks every millisecond),
     # not once main() was running, which would have said "stopped by SIGINT"

@@ -149,10 +149,11 @@ def clean(child: Child) -> None:
 
 
 def stop_cleanly(child: Child) -> None:
-    """A survivor stops on SIGTERM with status 0 and no traceback."""
+    """A survivor stops on SIGTERM with the shell's status for it, 128 + 15, and no
+    traceback."""
     assert child.proc.poll() is None, f"{child.name} died: {child.text()}"
     child.proc.terminate()
-    assert stops(child) == 0, child.text()
+    assert stops(child) == 128 + signal.SIGTERM, child.text()
     clean(child)
 
 
@@ -192,8 +193,8 @@ def test_a_process_killed_mid_mission(tmp_path: Path, victim: str, signum: int) 
         code = stops(victim_child)
         if signum == signal.SIGKILL:
             assert code == -signal.SIGKILL
-        else:  # a clean stop, as documented
-            assert code == (130 if victim == "groundstation" else 0), victim_child.text()
+        else:  # a clean stop with the shell's status of a signal's stop, 128 + N, as documented
+            assert code == 128 + signum, victim_child.text()
             clean(victim_child)
 
         if victim == "groundstation":

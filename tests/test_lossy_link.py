@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+import signal
 import socket
 import time
 from collections.abc import Iterator
@@ -125,7 +126,7 @@ def fly(tmp: Path, name: str, seeds: tuple[int, int] | None) -> Flown:
                 conn.poll(0.1)
             sitl.terminate()
             _, err = sitl.communicate(timeout=30)
-            assert sitl.returncode == 0 and b"Traceback" not in err, err
+            assert sitl.returncode == 128 + signal.SIGTERM and b"Traceback" not in err, err
             sitl_steps = int(re.search(rb"stopped at step (\d+)", err).group(1))
             deadline = time.monotonic() + 10.0
             while len(truth) < sitl_steps and time.monotonic() < deadline:
