@@ -11,7 +11,7 @@ sends the per-step records `sample(step)` of its mission, from `start` to `start
 
 from __future__ import annotations
 
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 
 from groundstation.client import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from groundstation.memory_link import InMemoryLink
@@ -27,7 +27,11 @@ class FakeVehicle:
     def __init__(self, *, system_id: int, constants: Mapping[str, float], dt_us: int,
                  origin_deg: tuple[float, float], start: int, steps: int, values: Values,
                  truth: Values | None = None, lost: Collection[int] = (),
-                 texts: Mapping[int, str] = {}) -> None:
+                 texts: Mapping[int, str] = {},
+                 after: Mapping[int, Sequence[MavlinkMessage]] = {},
+                 truth_after: Mapping[int, Sequence[MavlinkMessage]] = {}) -> None:
+        """`after`, `truth_after`: more frames sent after step k's record, on the vehicle's
+        link and on the truth link (a test's bad frames)."""
         self.codec = Codec(system_id, 1)
         self.truth_codec = Codec(system_id, 2)
         self.link = InMemoryLink(Codec(GCS_SYSTEM_ID, GCS_COMPONENT_ID), self._on_datagram)
@@ -35,6 +39,7 @@ class FakeVehicle:
         self.constants, self.dt_us, self.origin_deg = constants, dt_us, origin_deg
         self.start, self.steps, self.values, self.truth = start, steps, values, truth
         self.lost, self.texts = set(lost), dict(texts)
+        self.after, self.truth_after = dict(after), dict(truth_after)
         self.armed, self.mode = False, 0
         self.items: dict[int, MavlinkMessage] = {}
         self.count = 0
@@ -74,6 +79,10 @@ class FakeVehicle:
                 if self.truth is not None:
                     self.truth_link.deliver(self.truth_codec.encode(
                         TRUTH.message(step * self.dt_us, {**self.truth(step), "step": step})))
+            for msg in self.after.get(step, ()):
+                self._say(msg)
+            for msg in self.truth_after.get(step, ()):
+                self.truth_link.deliver(self.truth_codec.encode(msg))
             if step in self.texts:  # after the step's record: said at its time
                 self._say(mavlink.MAVLink_statustext_message(
                     mavlink.MAV_SEVERITY_INFO, self.texts[step].encode()))

@@ -4,6 +4,7 @@ against the numbers the fake was given (a single vehicle, a fleet of two, a stal
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,8 @@ from groundstation.missions import trajectory_items
 from groundstation.recording import read_recording
 from groundstation.session import run_mission
 from tests.fake_vehicle import FakeVehicle
+from wire.codec import mavlink
+from wire.records import FLOAT_ARRAY_LEN
 
 DT_US = 30_000
 DT_S = DT_US * 1e-6
@@ -124,3 +127,39 @@ def test_a_flight_whose_steps_stop_disarms_and_keeps_its_recording(tmp_path: Pat
     data = read_recording(out)
     np.testing.assert_array_equal(data.scalars["qv/K"].step, range(START, last))
     assert data.run_info["steps"] == last - START
+
+
+def raw_record(name: bytes, time_usec: int, step: float) -> object:
+    """A DEBUG_FLOAT_ARRAY as any sender may make it: `step` in field 0, whatever it is."""
+    data = [step] + [0.0] * (FLOAT_ARRAY_LEN - 1)
+    return mavlink.MAVLink_debug_float_array_message(time_usec, name, 0, data)
+
+
+def test_bad_frames_from_the_vehicle_never_lose_the_recording(tmp_path: Path, capfd) -> None:
+    """Mid-mission the vehicle's link carries records no step can be: a NaN step, a step past
+    float32's exact integers (2^24), a step whose time is not step x DT_US (forged), and a
+    truth record with a NaN step. Each is refused and counted, said once per cause; the
+    recording holds exactly the clean run's steps and values."""
+    bad_at = START + 10
+    vehicle = fake(after={bad_at: [raw_record(b"QVTLM", 0, math.nan),
+                                   raw_record(b"QVTLM", 0, 2.0**30),
+                                   raw_record(b"QVTLM", 12345, float(bad_at + 1))]},
+                   truth_after={bad_at: [raw_record(b"TRUTH", 0, math.nan)]})
+    out = tmp_path / "bad.rrd"
+    conn = connection(vehicle)
+    try:
+        summary = run_mission(conn, trajectory_items("linear"), out, LABELS, with_truth=True)
+    finally:
+        conn.close()
+    assert summary["steps"] == STEPS and summary["telemetry_samples"] == STEPS
+    data = read_recording(out)
+    steps = list(range(START, START + STEPS))
+    np.testing.assert_array_equal(data.scalars["errors/position/x"].step, steps)
+    np.testing.assert_array_equal(data.scalars["control/tau_u"].values,
+                                  [2.0 * (k - START) for k in steps])
+    np.testing.assert_array_equal(data.scalars["truth/current/x"].values,
+                                  [0.125 * k for k in steps])
+    assert data.run_info["telemetry_lost"] == 0
+    assert data.run_info["groundstation_faults"] == {"MSG": 4}
+    said = [line for line in capfd.readouterr().err.splitlines() if "counted in ERR_MSG" in line]
+    assert len(said) == 2  # one cause per link: the vehicle's records, the truth records
