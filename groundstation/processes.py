@@ -117,4 +117,9 @@ def _stop(*procs: subprocess.Popen) -> None:
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
-            proc.wait()
+            while True:  # a killed process is reaped at once; the wait returns to Python
+                try:   # between turns, so a signal's handler never waits on it
+                    proc.wait(timeout=1.0)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue

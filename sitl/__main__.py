@@ -229,7 +229,8 @@ class _Shell:
         self.outgoing.clear()
         self.link.flush(now)
         while not self.save_failures.empty():  # told from the saver's thread
-            self.contain(TIMESTAMP, "signing timestamp not saved", self.save_failures.get())
+            self.contain(TIMESTAMP, "signing timestamp not saved",
+                         self.save_failures.get_nowait())
 
     def run(self, stop: StopFlag, max_steps: int | None) -> None:
         """Serve until a signal (its wake-up socket ends a wait at once) or `max_steps`."""
@@ -277,7 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if setup.signing is not None:
             setup.signing.close()  # the last timestamp, for the next start
             while not setup.save_failures.empty():
-                _say(f"signing timestamp not saved: {setup.save_failures.get()}")
+                _say(f"signing timestamp not saved: {setup.save_failures.get_nowait()}")
         faults = ", ".join(f"ERR_{kind} {n}" for kind, n in shell.faults.nonzero())
         ignored = sim.stats.ignored_commands
         _say(f"stopped at step {sim.k} (t = {sim.k * setup.dt_s:.2f} s), "

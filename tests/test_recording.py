@@ -225,7 +225,7 @@ def test_a_live_viewer_that_stops_reading_is_dropped_and_holds_nothing_back(
 
 _CHILD = textwrap.dedent(
     """
-    import signal, sys
+    import select, signal, socket, sys
     import numpy as np
     sys.path.insert(0, {tests!r})
     from test_recording import _log_run
@@ -249,7 +249,15 @@ _CHILD = textwrap.dedent(
         while True:
             _log_run(rec, range(k, k + 1), 0.1)
             k += 1
-    signal.pause()
+    # not signal.pause(): beside Rerun's threads the kernel may give the signal to one of
+    # them, and pause() in the main thread would never return; the wake-up socket is written
+    # whichever thread takes it, and the handler runs once select has returned
+    bell, wake = socket.socketpair()
+    wake.setblocking(False)
+    signal.set_wakeup_fd(wake.fileno())
+    while True:
+        select.select([bell], [], [])
+        bell.recv(64)
     """
 )
 

@@ -36,6 +36,15 @@ class GeoOrigin:
     lon_deg: float = -121.9
     alt_m: float = 0.0
 
+    def __post_init__(self) -> None:
+        # checked where it is made: it goes out as int32 degE7 and mm (GPS_GLOBAL_ORIGIN)
+        if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
+            raise ValueError(f"origin lat {self.lat_deg:g}, lon {self.lon_deg:g} is off the "
+                             "globe (lat -90 .. 90, lon -180 .. 180)")
+        if not (math.isfinite(self.alt_m) and abs(self.alt_m) * 1e3 <= 2**31 - 1):
+            raise ValueError(f"origin altitude {self.alt_m:g} m: finite, within +-2147483 m "
+                             "(int32 mm)")
+
     def _metres_per_radian(self) -> tuple[float, float]:
         """Flat earth at the origin: (north, east) metres per radian of latitude, longitude,
         from the WGS-84 meridional and prime-vertical radii of curvature."""
