@@ -273,3 +273,4 @@ class Commander:
         self._gcs_action_taken = f"; failsafe: {ACTION_WORDS[action]}{t}"
         self._fx.say(_M.MAV_SEVERITY_CRITICAL, f"Ground station lost: no HEARTBEAT for "
                                                f"{silent_s:.1f} s: {ACTION_WORDS[action]}")
+        self._fx.hurry_status()  # the mode (or disarm) it took, told now, not at the next 1 Hz

@@ -79,6 +79,18 @@ def test_the_default_holds_position_after_five_silent_seconds() -> None:
     assert h.node.next_deadline() > heard + GCS_TMO_DEFAULT_S  # said once, no spinning
 
 
+def test_the_hold_is_told_at_once_not_at_the_next_heartbeat() -> None:
+    """The HEARTBEAT showing POSHOLD goes out with the tick that trips the failsafe (a ground
+    station coming back learns the mode then, not up to a second later)."""
+    h = flying_the_mission()
+    heard = h.now
+    for t in (0.5, 1.5, 2.5, 3.5, 4.5):  # the 1 Hz HEARTBEAT last went at 4.5 s: next at 5.5
+        assert not lost_texts(h.tick(heard + t))
+    out = h.tick(heard + GCS_TMO_DEFAULT_S)
+    assert lost_texts(out)
+    assert beat(out).custom_mode == ARDUSUB_POSHOLD
+
+
 def test_the_return_is_reported_with_what_the_failsafe_did() -> None:
     h = flying_the_mission()
     heard = h.now
