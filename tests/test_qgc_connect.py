@@ -12,7 +12,7 @@ MAV_AUTOPILOT_ARDUPILOTMEGA with MAV_TYPE_SUBMARINE selects its ArduSub plugin, 
 custom_mode 19 Manual, 3 Auto, 4 Guided, 16 Position Hold (APMSubMode).
 
 Every capability bit the autopilot sets is tried here, and the features of the bits it must not
-set (fence, rally, MAVFTP, global position targets) are shown to be refused or absent.
+set (fence, rally, MAVFTP) are shown to be refused or absent.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from tests.mavlink_helpers import (
     ARDUSUB_GUIDED,
     ARDUSUB_MANUAL,
     ARDUSUB_POSHOLD,
+    metres_per_degree,
 )
 from tests.process_helpers import spawned, start_autopilot, start_sitl
 from wire.codec import mavlink
@@ -44,14 +45,14 @@ EXPECTED_CAPABILITIES = (
     | m.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | m.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
 # MAV_PROTOCOL_CAPABILITY_MISSION_FENCE / _RALLY: the autopilot refuses both plan types
 NOT_SUPPORTED = (
     m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE, m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
-    m.MAV_PROTOCOL_CAPABILITY_FTP, m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
-    m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT, m.MAV_PROTOCOL_CAPABILITY_TERRAIN,
-    m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+    m.MAV_PROTOCOL_CAPABILITY_FTP, m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+    m.MAV_PROTOCOL_CAPABILITY_TERRAIN, m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
 )
 
 
@@ -197,9 +198,10 @@ def test_mission_int_capability(gcs: Gcs) -> None:
     assert gcs.wait("MISSION_ACK").type == m.MAV_MISSION_ACCEPTED
 
 
-def test_set_position_target_local_ned_capability(gcs: Gcs) -> None:
+def test_set_position_target_capabilities(gcs: Gcs) -> None:
     """In GUIDED, armed, a LOCAL_NED target becomes the desired hand point of the per-step
-    record; a SET_POSITION_TARGET_GLOBAL_INT (no capability bit) changes nothing."""
+    record; then a SET_POSITION_TARGET_GLOBAL_INT 0.0001 deg north and east of the origin
+    becomes it, taken to NED by the WGS-84 series' metres per degree at the origin."""
     assert gcs.command(m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                        ARDUSUB_GUIDED).result == m.MAV_RESULT_ACCEPTED
     target = (3.0, 4.0)
@@ -207,10 +209,6 @@ def test_set_position_target_local_ned_capability(gcs: Gcs) -> None:
     gcs.mav.set_position_target_local_ned_send(0, 1, 1, m.MAV_FRAME_LOCAL_NED,
                                                ignore_all_but_position, *target, 0,
                                                0, 0, 0, 0, 0, 0, 0, 0)
-    lat, lon = round(ORIGIN[0] * 1e7), round(ORIGIN[1] * 1e7)
-    gcs.mav.set_position_target_global_int_send(0, 1, 1, m.MAV_FRAME_GLOBAL_INT,
-                                                ignore_all_but_position, lat, lon, 0,
-                                                0, 0, 0, 0, 0, 0, 0, 0)
     ack = gcs.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, TELEMETRY_MSG_ID, 0)
     assert ack.result == m.MAV_RESULT_ACCEPTED
     try:
@@ -218,6 +216,17 @@ def test_set_position_target_local_ned_capability(gcs: Gcs) -> None:
         record = TELEMETRY.decode(gcs.wait(
             "DEBUG_FLOAT_ARRAY", lambda d: TELEMETRY.matches(d) and TELEMETRY.decode(d)["armed"]))
         assert (record["hand_d_x_m"], record["hand_d_y_m"]) == pytest.approx(target, abs=1e-6)
+        lat, lon = round((ORIGIN[0] + 1e-4) * 1e7), round((ORIGIN[1] + 1e-4) * 1e7)
+        north_per_deg, east_per_deg = metres_per_degree(ORIGIN[0])
+        expected = ((lat / 1e7 - ORIGIN[0]) * north_per_deg,
+                    (lon / 1e7 - ORIGIN[1]) * east_per_deg)  # about 11.1 m and 9.2 m
+        gcs.mav.set_position_target_global_int_send(0, 1, 1, m.MAV_FRAME_GLOBAL_INT,
+                                                    ignore_all_but_position, lat, lon, 0,
+                                                    0, 0, 0, 0, 0, 0, 0, 0)
+        moved = TELEMETRY.decode(gcs.wait(
+            "DEBUG_FLOAT_ARRAY", lambda d: TELEMETRY.matches(d)
+            and TELEMETRY.decode(d)["hand_d_x_m"] != target[0]))
+        assert (moved["hand_d_x_m"], moved["hand_d_y_m"]) == pytest.approx(expected, abs=0.01)
     finally:
         gcs.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         gcs.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, TELEMETRY_MSG_ID, -1)
