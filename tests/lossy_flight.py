@@ -11,6 +11,7 @@ of that step seen), and its own count of steps is read from its last line.
 from __future__ import annotations
 
 import re
+import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -102,7 +103,7 @@ def fly(tmp: Path, name: str, items: list[MissionItem],
                 conn.poll(0.1)
             sitl.terminate()
             _, err = sitl.communicate(timeout=30)
-            assert sitl.returncode == 0 and b"Traceback" not in err, err
+            assert sitl.returncode == 128 + signal.SIGTERM and b"Traceback" not in err, err
             sitl_steps = int(re.search(rb"stopped at step (\d+)", err).group(1))
             deadline = time.monotonic() + 10.0
             while len(truth) < sitl_steps and time.monotonic() < deadline:
