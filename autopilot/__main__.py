@@ -48,7 +48,7 @@ from wire.spin_window import SpinWindow
 from wire.vehicle import Vehicle, VehicleFile, load_vehicle_file
 
 SPIN_START_S = 150e-6  # the next state is polled for this long until answer times are known
-SPIN_CAP_S = 0.002  # and never longer (a paced lockstep answers in tens of ms: no polling)
+SPIN_CAP_S = 0.0005  # and never longer (a paced lockstep answers in tens of ms: no polling)
 GCS_DATAGRAMS_PER_TURN = 16  # then the SITL link is served again
 DEFAULT_GCS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
 API_PORT = 14540

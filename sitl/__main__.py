@@ -45,7 +45,7 @@ from wire.vehicle import Vehicle, load_vehicle
 SITL_SYSTEM_ID = 1  # instance 0's: `--instance N` makes it N + 1, its vehicle's
 SITL_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # not the autopilot (1)
 SPIN_START_S = 300e-6  # at --speed 0 the command is polled for this long until answer times
-SPIN_CAP_S = 0.002  # are known, and never longer
+SPIN_CAP_S = 0.0005  # are known, and never longer
 PEER_TIMEOUT_S = 2.0  # an autopilot silent this long may be replaced by another
 
 
