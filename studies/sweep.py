@@ -1,9 +1,11 @@
 """`python -m studies.sweep SPEC.toml --out-dir DIR`: a grid or Monte Carlo sweep on the batch path.
 
 The spec (studies/sweep_spec.py; docs/sweeps.md) expands into scenarios, run in chunks of
-`chunk_size` on `studies.batch.simulate_batch`. Each finished chunk is written to DIR/chunks/ at
-once (atomically), so an interrupted sweep resumes: a rerun with the same spec skips the chunks
-that are there and gives the same table. DIR then holds
+`chunk_size` on `studies.batch.simulate_batch` (if the spec gives none: DEFAULT_CHUNK_SIZE in
+this process, `chunk_size_for` the cluster's threads on Dask; a DIR keeps the size its first run
+chose). Each finished chunk is written to DIR/chunks/ at once (atomically), so an interrupted
+sweep resumes: a rerun with the same spec skips the chunks that are there and gives the same
+table. DIR then holds
 
     results.parquet (or results.csv with --format csv)  one row per scenario: its parameters and
                                                         the summary metrics (analysis.summary's
@@ -13,8 +15,11 @@ that are there and gives the same table. DIR then holds
 
 --scheduler tcp://HOST:PORT sends the chunks to an existing Dask distributed scheduler,
 --scheduler local:N starts a LocalCluster of N single-threaded worker processes for the sweep;
-the default runs them in this process. Progress (tqdm) goes to stderr, the summary to stdout.
-Exit status: 0 done, 1 a bad spec or run, 130 interrupted (the finished chunks are kept).
+the default runs them in this process. On Dask, a chunk whose worker dies is run again on
+another (Dask's rescheduling); one that raises stops the sweep with one line naming the chunk,
+its key and the exception, the chunks finished so far kept. Progress (tqdm) goes to stderr, the
+summary to stdout. Exit status: 0 done, 1 a bad spec or run (a failed chunk too), 130
+interrupted (the finished chunks are kept).
 """
 
 from __future__ import annotations
@@ -26,8 +31,11 @@ import math
 import os
 import sys
 import time
+from asyncio import CancelledError
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -37,10 +45,18 @@ from tqdm import tqdm
 
 from autopilot.mavlink.params import ParamError
 from studies.batch import METRIC_COLUMNS, simulate_batch
-from studies.scenarios import Scenario, build_controller
+from studies.scenarios import DT_S, Scenario, build_controller
 from studies.sweep_spec import SweepSpec, SweepSpecError, load_spec, resolve, settings
 
+if TYPE_CHECKING:
+    from distributed import Client
+
 FORMATS = ("parquet", "csv")
+DEFAULT_CHUNK_SIZE = 256  # scenarios a chunk in this process, when the spec gives none
+# On Dask, when the spec gives none (chunk_size_for); measured by benchmarks/dask_scaling.py
+CHUNKS_PER_THREAD = 4
+MIN_CHUNK_STEPS = 2_000_000  # vehicle-steps: about 0.4 s at 5 M vehicle-steps/s on one core
+MAX_CHUNK_STEPS = 50_000_000  # about 10 s
 
 
 class SweepError(RuntimeError):
@@ -98,20 +114,43 @@ def _write_atomic(table: pa.Table, path: Path, fmt: str = "parquet") -> None:
     os.replace(tmp, path)
 
 
-def _manifest(out_dir: Path, spec: SweepSpec, n: int) -> None:
-    """DIR belongs to one spec: refuse to mix chunks of another."""
+def _manifest(out_dir: Path, spec: SweepSpec, n: int, choose: Callable[[], int]) -> int:
+    """DIR belongs to one spec: refuse to mix chunks of another. Returns DIR's chunk size: the
+    one its first run chose (`choose()`, kept in sweep.json), so that a rerun resumes."""
     path = out_dir / "sweep.json"
     if path.exists():
         old = json.loads(path.read_text(encoding="utf-8"))
         if old.get("spec_sha256") != spec.sha256:
             raise SweepError(f"{out_dir} holds a sweep of another spec ({old.get('spec')}): "
                              "use another --out-dir, or empty this one")
-        return
+        size = old.get("chunk_size")
+        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+            raise SweepError(f"{path}: chunk_size must be a whole number >= 1, got {size!r}")
+        return size
+    size = choose()
     out_dir.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"spec": spec.source, "name": spec.name,
                                 "spec_sha256": spec.sha256, "scenarios": n,
-                                "chunk_size": spec.chunk_size}, indent=2) + "\n",
-                    encoding="utf-8")
+                                "chunk_size": size}, indent=2) + "\n", encoding="utf-8")
+    return size
+
+
+def chunk_size_for(steps: Sequence[int], threads: int) -> int:
+    """Scenarios per chunk on `threads` Dask worker threads (one chunk a task, one task a
+    thread), for scenarios of `steps` control steps each: CHUNKS_PER_THREAD chunks a thread, so
+    that no thread idles long at the end while another finishes, a whole number of chunks a
+    thread; but none under MIN_CHUNK_STEPS vehicle-steps (a task's own cost, about 10 ms, would
+    count), unless that leaves a thread without a chunk; none over MAX_CHUNK_STEPS (what a
+    killed worker loses)."""
+    if threads < 1:
+        raise ValueError(f"chunk_size_for: threads must be at least 1, got {threads}")
+    n, total = len(steps), int(sum(steps))
+    if n == 0:
+        raise ValueError("chunk_size_for: no scenarios")
+    k = min(CHUNKS_PER_THREAD * threads, total // MIN_CHUNK_STEPS)
+    k = max(k, threads, -(-total // MAX_CHUNK_STEPS))
+    k = min(-(-k // threads) * threads, n)
+    return -(-n // k)
 
 
 def chunk_key(spec: SweepSpec, j: int, chunk: Sequence[Scenario]) -> str:
@@ -121,66 +160,130 @@ def chunk_key(spec: SweepSpec, j: int, chunk: Sequence[Scenario]) -> str:
     return f"sweep-{spec.sha256[:16]}-chunk-{j}-{digest}"
 
 
-def _results_in(scheduler: str | None, todo: list[int], chunks: list[list[Scenario]],
-                spec: SweepSpec, workers: int | None = None,
-                ) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
-    """(chunk number, metrics) as each chunk finishes: here (on `workers` threads), or on a
-    Dask cluster (one thread a task)."""
+class ChunkError(SweepError):
+    """A chunk that failed on a Dask worker; the message is one line naming it."""
+
+    def __init__(self, j: int, key: str, exc: BaseException) -> None:
+        what = " ".join(str(exc).split())
+        super().__init__(f"chunk {j} ({key}) failed on the cluster: {type(exc).__name__}"
+                         + (f": {what}" if what else ""))
+        self.chunk = j
+
+
+@contextmanager
+def _connected(scheduler: str | None) -> Iterator[Client | None]:
+    """A Dask client of `scheduler` (local:N: a LocalCluster of N single-threaded worker
+    processes, started here and closed after), or None for this process."""
     if scheduler is None:
-        for j in todo:
-            yield j, run_chunk(chunks[j], workers)
+        yield None
         return
     import logging
 
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster
 
-    cluster = None
     if scheduler.startswith("local:"):
-        try:
-            n_workers = int(scheduler.removeprefix("local:"))
-        except ValueError:
-            n_workers = 0
+        n_workers = int(scheduler[6:]) if scheduler[6:].isdigit() else 0
         if n_workers < 1:
             raise SweepError(f"--scheduler {scheduler}: local:N needs N >= 1 workers")
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
-        client = Client(cluster)
-    else:
-        client = Client(scheduler, timeout="20s")
+        with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                Client(cluster, set_as_default=False) as client:
+            yield client
+        return
     try:
-        futures = {client.submit(run_chunk, chunks[j], 1, pure=False,
-                                 key=chunk_key(spec, j, chunks[j])): j for j in todo}
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        client = Client(scheduler, timeout="20s", set_as_default=False)
+    except (ValueError, TypeError) as exc:  # not an address (a scheduler that is not there:
+        raise SweepError(f"--scheduler {scheduler}: {exc}") from None  # OSError, named below)
+    with client:
+        yield client
+
+
+def _threads(client: Client) -> int:
+    """The worker threads the scheduler reports (waiting for a first worker, as Dask's tasks
+    would: interrupt to stop)."""
+    if not client.nthreads():
+        print(f"sweep: waiting for a worker to join {client.scheduler.address}",
+              file=sys.stderr)
+        client.wait_for_workers(1)
+    return sum(client.nthreads().values())
+
+
+def _results_in(client: Client | None, todo: list[int], chunks: list[list[Scenario]],
+                spec: SweepSpec, workers: int | None = None,
+                ) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    """(chunk number, metrics) as each chunk finishes: here (on `workers` threads), or on the
+    Dask cluster of `client` (one thread a task). A chunk that fails there raises ChunkError;
+    one whose worker dies is run again by Dask on another."""
+    if client is None:
+        for j in todo:
+            yield j, run_chunk(chunks[j], workers)
+        return
+    from distributed import as_completed
+
+    futures = {client.submit(run_chunk, chunks[j], 1, pure=False,
+                             key=chunk_key(spec, j, chunks[j])): j for j in todo}
+    for fut in as_completed(futures, loop=client.loop):
+        try:
+            metrics = fut.result()
+        except (Exception, CancelledError) as exc:
+            raise ChunkError(futures[fut], str(fut.key), exc) from None
+        yield futures[fut], metrics
+
+
+def _chosen_chunk_size(spec: SweepSpec, scenarios: Sequence[Scenario],
+                       client: Client | None) -> int:
+    """The spec's chunk size, or, if it gives none, DEFAULT_CHUNK_SIZE in this process and
+    `chunk_size_for` the threads of the Dask cluster."""
+    if spec.chunk_size is not None:
+        return spec.chunk_size
+    if client is None:
+        return DEFAULT_CHUNK_SIZE
+    return chunk_size_for([round(sc.duration_s / DT_S) for sc in scenarios], _threads(client))
+
+
+def _run_chunks(out_dir: Path, spec: SweepSpec, rows: list[dict[str, object]], cs: int,
+                chunks: list[list[Scenario]], todo: list[int], results: Iterator[
+                    tuple[int, dict[str, np.ndarray]]], progress: bool | None,
+                on_chunk: Callable[[int], None] | None) -> None:
+    """Write each chunk (of `cs` scenarios, the last maybe fewer) as it comes; a failed chunk
+    stops the sweep, naming it and what is on disk (a rerun resumes from there)."""
+    n = len(rows)
+    done = n - sum(len(chunks[j]) for j in todo)
+    with tqdm(total=n, initial=done, unit="scenario", file=sys.stderr, disable=progress is False
+              if progress is not None else None, desc=spec.name) as bar:
+        try:
+            for j, metrics in results:
+                _write_atomic(_chunk_table(rows[j * cs:(j + 1) * cs], metrics),
+                              _chunk_path(out_dir, j))
+                bar.update(len(chunks[j]))
+                if on_chunk is not None:
+                    on_chunk(j)
+        except ChunkError as exc:
+            have = sum(_chunk_path(out_dir, j).exists() for j in range(len(chunks)))
+            raise SweepError(f"{exc}; {have} of {len(chunks)} chunks are in "
+                             f"{out_dir / 'chunks'}: rerun to resume") from None
 
 
 def run_sweep(spec_path: str | Path, out_dir: Path, *, fmt: str = "parquet",
               scheduler: str | None = None, recording: bool = True,
               progress: bool | None = None, workers: int | None = None,
               on_chunk: Callable[[int], None] | None = None) -> dict[str, object]:
-    """Run (or finish) the sweep of `spec_path` into `out_dir`; returns sweep.json's content."""
+    """Run (or finish) the sweep of `spec_path` into `out_dir`; returns sweep.json's content.
+    `on_chunk(j)` is called as each chunk j is on disk."""
+    if scheduler is not None and workers is not None:
+        raise SweepError("--workers is for this process; with --scheduler each worker thread "
+                         "runs one chunk")
     spec = load_spec(spec_path)
     scenarios, rows = expand(spec)
     n = len(scenarios)
-    _manifest(out_dir, spec, n)
-    (out_dir / "chunks").mkdir(exist_ok=True)
-    cs = spec.chunk_size
-    chunks = [scenarios[a:a + cs] for a in range(0, n, cs)]
-    todo = [j for j in range(len(chunks)) if not _chunk_path(out_dir, j).exists()]
-    done = n - sum(len(chunks[j]) for j in todo)
     t0 = time.perf_counter()
-    with tqdm(total=n, initial=done, unit="scenario", file=sys.stderr, disable=progress is False
-              if progress is not None else None, desc=spec.name) as bar:
-        for j, metrics in _results_in(scheduler, todo, chunks, spec, workers):
-            _write_atomic(_chunk_table(rows[j * cs:(j + 1) * cs], metrics),
-                          _chunk_path(out_dir, j))
-            bar.update(len(chunks[j]))
-            if on_chunk is not None:
-                on_chunk(j)
+    with _connected(scheduler) as client:
+        cs = _manifest(out_dir, spec, n, lambda: _chosen_chunk_size(spec, scenarios, client))
+        (out_dir / "chunks").mkdir(exist_ok=True)
+        chunks = [scenarios[a:a + cs] for a in range(0, n, cs)]
+        todo = [j for j in range(len(chunks)) if not _chunk_path(out_dir, j).exists()]
+        _run_chunks(out_dir, spec, rows, cs, chunks, todo,
+                    _results_in(client, todo, chunks, spec, workers), progress, on_chunk)
     wall = time.perf_counter() - t0
     table = pa.concat_tables([pq.read_table(_chunk_path(out_dir, j))
                               for j in range(len(chunks))])

@@ -1,7 +1,7 @@
 """A sweep specification (TOML), checked, and expanded into the batch path's scenarios.
 
     [sweep]                       name (required), description, samples + seed (Monte Carlo),
-                                  chunk_size, worst_runs
+                                  chunk_size (default: chosen per run, studies.sweep), worst_runs
     [fixed]                       parameter = value: the same for every scenario
     [axes]                        parameter = [v1, v2, ...]: a grid axis (crossed with the others)
                                   parameter = {uniform = [lo, hi]} | {log_uniform = [lo, hi]} |
@@ -125,7 +125,7 @@ class SweepSpec:
     axes: tuple[Axis, ...]
     samples: int | None
     seed: int
-    chunk_size: int
+    chunk_size: int | None  # None: chosen when the sweep runs (studies.sweep.chunk_size_for)
     worst_runs: int
     across: tuple[str, ...]
     max_saturation_fraction: float
@@ -267,7 +267,8 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec
     if samples is not None:
         samples = _whole(source, "sweep.samples", samples, 1)
     seed = _whole(source, "sweep.seed", sweep.get("seed", 0), 0)
-    chunk_size = _whole(source, "sweep.chunk_size", sweep.get("chunk_size", 256), 1)
+    chunk_size = None if "chunk_size" not in sweep else _whole(source, "sweep.chunk_size",
+                                                                sweep["chunk_size"], 1)
     worst_runs = _whole(source, "sweep.worst_runs", sweep.get("worst_runs", 4), 0)
     across = report.get("across", [])
     if not isinstance(across, list) or any(a not in axes_raw for a in across):

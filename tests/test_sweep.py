@@ -3,6 +3,7 @@ the two table formats, and `python -m groundstation sweep` as a child process.""
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -224,3 +225,57 @@ def test_workers_change_nothing_but_the_threads(small, tmp_path):
         assert same(pq.read_table(out / "results.parquet"), table)
     assert main([str(write(tmp_path, SMALL)), "--out-dir", str(tmp_path / "w0"),
                  "--workers", "0"]) == 1
+
+
+@pytest.mark.parametrize("n, steps, threads, size", [
+    (8000, 7000, 2, 1000),  # 56 M vehicle-steps: 4 chunks a thread, 7 M steps each
+    (8000, 7000, 1, 2000),
+    (1000, 10000, 4, 125),  # 10 M: 2 M steps a chunk allow 5, rounded up to 2 a thread
+    (180, 7000, 2, 90),  # 1.26 M: under 2 M steps, yet one chunk a thread
+    (3, 10000, 4, 1),  # fewer scenarios than threads: one each
+    (1_000_000, 10000, 2, 5000),  # 10^10: chunks of at most 50 M steps
+])
+def test_the_dask_chunk_size_policy(n, steps, threads, size):
+    """Hand-worked: CHUNKS_PER_THREAD = 4 a thread, at least 2 M and at most 50 M
+    vehicle-steps a chunk, a whole number of chunks a thread, at least one a thread."""
+    from studies.sweep import chunk_size_for
+
+    assert chunk_size_for([steps] * n, threads) == size
+
+
+def test_the_dask_chunk_size_policy_refuses_no_threads_or_scenarios():
+    from studies.sweep import chunk_size_for
+
+    with pytest.raises(ValueError, match="threads"):
+        chunk_size_for([100], 0)
+    with pytest.raises(ValueError, match="no scenarios"):
+        chunk_size_for([], 2)
+
+
+def test_a_dir_keeps_the_chunk_size_its_first_run_chose(tmp_path):
+    """A spec without chunk_size: the first run's size (here 256, this process's default: one
+    chunk of 4) is kept in sweep.json, and a rerun cuts the chunks sweep.json names (set to 2
+    by hand here, as a first run on Dask may have chosen), not its own choice."""
+    spec = write(tmp_path, SMALL.replace("chunk_size = 2\n", "").replace(
+        "gain_scale = [0.5, 1.0]", "gain_scale = [1.0]"))
+    out = tmp_path / "out"
+    assert load_spec(spec).chunk_size is None
+    first = run_sweep(spec, out, recording=False, progress=False)
+    assert first["chunk_size"] == 256 and first["chunks_run"] == 1
+    table = table_of(out)
+    manifest = json.loads((out / "sweep.json").read_text(encoding="utf-8"))
+    (out / "sweep.json").write_text(json.dumps({**manifest, "chunk_size": 2}), encoding="utf-8")
+    (out / "chunks" / "chunk-00000.parquet").unlink()
+    again = run_sweep(spec, out, recording=False, progress=False)
+    assert again["chunk_size"] == 2 and again["chunks_run"] == 2
+    assert sorted(p.name for p in (out / "chunks").iterdir()) == [
+        "chunk-00000.parquet", "chunk-00001.parquet"]
+    assert same(table_of(out), table)
+    (out / "sweep.json").write_text(json.dumps({**manifest, "chunk_size": 0}), encoding="utf-8")
+    with pytest.raises(RuntimeError, match="chunk_size"):
+        run_sweep(spec, out, recording=False, progress=False)
+
+
+def test_workers_are_refused_with_a_scheduler(tmp_path):
+    assert main([str(write(tmp_path, SMALL)), "--out-dir", str(tmp_path / "o"), "--workers",
+                 "2", "--scheduler", "local:2"]) == 1
