@@ -220,7 +220,11 @@ def _results_in(client: Client | None, todo: list[int], chunks: list[list[Scenar
         return
     from distributed import as_completed
 
-    futures = {client.submit(run_chunk, chunks[j], 1, pure=False,
+    # the task by reference (workers import studies.sweep), also when this module runs as
+    # __main__ (python -m studies.sweep), whose functions cloudpickle would copy by value
+    from studies.sweep import run_chunk as task
+
+    futures = {client.submit(task, chunks[j], 1, pure=False,
                              key=chunk_key(spec, j, chunks[j])): j for j in todo}
     for fut in as_completed(futures, loop=client.loop):
         try:
