@@ -1,0 +1,190 @@
+"""Sweep throughput on Dask against the number of workers (issue 12: W workers should reach at
+least 0.8 W times one worker's rate when each has a core of its own).
+
+A real `dask scheduler` and `dask worker` processes over tcp on 127.0.0.1 (`--nthreads 1`,
+no nanny; this checkout's packages on their PYTHONPATH), first one worker, then two (then
+`--workers`' next counts). Each worker is warmed first (numba compiles every law's loop in it,
+`first_call_s` in the record), so the rate is the workers' own and not their compile; then the
+same sweep is run `--repeats` times into fresh directories, `studies.sweep.run_sweep` here as
+the client, and its scenarios / `run_wall_s` (connection, chunking, every chunk written) is the
+rate. The spec is `--spec` (default: the bundled qv_gain_search.toml, 8,000 scenarios, 56 M
+vehicle-steps) with its chunk_size taken out, so `studies.sweep.chunk_size_for` sizes the chunks
+for the threads the scheduler reports, or set to `--chunk-size`. Prints best and worst per W and
+the ratio of the best rates, and writes runs/bench/dask_scaling.json with the machine, its load
+before each run, and the command. Figures depend on what else runs on the machine: quote them
+with its load (`uptime`).
+
+    .venv/bin/python benchmarks/dask_scaling.py [--workers 1 2] [--repeats 3] [--pin]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT))  # this checkout's packages, as its workers get them
+
+from machine import machine_info, write_result  # noqa: E402
+
+SPEC = ROOT / "studies" / "specs" / "qv_gain_search.toml"
+ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                               "NUMBA_NUM_THREADS")}
+ENV = {**os.environ, **ONE_THREAD, "PYTHONPATH": os.pathsep.join(
+    p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)}
+# A scheduler is up in 0.6 s here and a worker registers 0.5 s after its start (2-core AMD EPYC
+# VM, busy): this bound only stops a benchmark whose processes do not come up.
+START_BOUND_S = 60.0
+
+
+def _scheduler_address(proc: subprocess.Popen, bound_s: float) -> str:
+    """The address the scheduler prints on stderr; a thread then drains the rest (so that the
+    scheduler never blocks on a full pipe)."""
+    found: list[str] = []
+    ready = threading.Event()
+
+    def drain() -> None:
+        assert proc.stderr is not None
+        for raw in proc.stderr:
+            m = re.search(r"Scheduler at:\s+(tcp://[0-9.]+:\d+)", raw.decode(errors="replace"))
+            if m and not found:
+                found.append(m.group(1))
+                ready.set()
+        ready.set()  # the scheduler ended
+
+    threading.Thread(target=drain, daemon=True).start()
+    if not ready.wait(bound_s) or not found:
+        raise RuntimeError(f"dask scheduler printed no address (exit {proc.poll()})")
+    return found[0]
+
+
+def _worker(address: str, core: int | None, log_dir: Path) -> subprocess.Popen:
+    """A `dask worker` of one thread (on `core` alone, if given: taskset execs it, same pid)."""
+    pin = [] if core is None else ["taskset", "-c", str(core)]
+    return subprocess.Popen(
+        [*pin, sys.executable, "-m", "dask", "worker", address, "--nthreads", "1", "--no-nanny",
+         "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0", "--no-dashboard",
+         "--memory-limit", "0", "--local-directory", str(log_dir), "--death-timeout",
+         str(START_BOUND_S)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV,
+        cwd=ROOT)
+
+
+@contextmanager
+def scheduler(log_dir: Path) -> Iterator[tuple[str, list[subprocess.Popen]]]:
+    """A `dask scheduler` on 127.0.0.1 (a free port), its address and a list for the workers
+    started on it; every process is killed at the end."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+         "--dashboard-address", "127.0.0.1:0", "--no-dashboard"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV, cwd=ROOT)
+    workers: list[subprocess.Popen] = []
+    try:
+        yield _scheduler_address(proc, START_BOUND_S), workers
+    finally:
+        for p in [*workers, proc]:
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+
+
+def _warm() -> float:
+    """On a worker: fly one short scenario of each law (numba compiles each loop); seconds."""
+    t0 = time.perf_counter()
+    from autopilot.laws import LAWS
+    from studies.batch import simulate_batch
+    from studies.scenarios import Scenario
+
+    simulate_batch([Scenario(law=law, trajectory="linear") for law in LAWS], workers=1)
+    return time.perf_counter() - t0
+
+
+def spec_with_chunk_size(spec: Path, chunk_size: int | None, out_dir: Path) -> Path:
+    """`spec` without its chunk_size line, or with `chunk_size = N` as the first key of
+    [sweep]."""
+    text = re.sub(r"(?m)^\s*chunk_size\s*=.*\n", "", spec.read_text(encoding="utf-8"))
+    if chunk_size is not None:
+        text, n = re.subn(r"(?m)^\[sweep\]\s*\n", f"[sweep]\nchunk_size = {chunk_size}\n", text)
+        if n != 1:
+            raise SystemExit(f"{spec}: no [sweep] section to put chunk_size in")
+    path = out_dir / spec.name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def measure(address: str, spec: Path, repeats: int, out_dir: Path) -> list[dict[str, object]]:
+    from studies.sweep import run_sweep
+
+    runs = []
+    for r in range(repeats):
+        load = os.getloadavg()[0]
+        s = run_sweep(spec, out_dir / f"run-{time.monotonic_ns()}-{r}", scheduler=address,
+                      recording=False, progress=False)
+        runs.append({"load_1min_before": load, "run_wall_s": s["run_wall_s"],
+                     "scenarios": s["scenarios"], "vehicle_steps": s["vehicle_steps_run"],
+                     "chunk_size": s["chunk_size"], "chunks": s["chunks_run"],
+                     "scenarios_per_s": s["scenarios"] / s["run_wall_s"]})
+    return runs
+
+
+def _line(w: int, runs: list[dict[str, object]], one: float | None) -> str:
+    rates = [float(r["scenarios_per_s"]) for r in runs]
+    steps = float(runs[0]["vehicle_steps"]) / float(runs[0]["scenarios"])
+    ratio = "" if one is None else f"; best / W=1's best {max(rates) / one:.2f} (target " \
+        f">= {0.8 * w:.1f})"
+    loads = ", ".join(f"{float(r['load_1min_before']):.2f}" for r in runs)
+    return (f"W={w}: {max(rates):7.1f} scenarios/s best ({max(rates) * steps / 1e6:.2f} M "
+            f"vehicle-steps/s), {min(rates):7.1f} worst of {len(rates)}; chunks "
+            f"{runs[0]['chunks']} of {runs[0]['chunk_size']}, load before each {loads}{ratio}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--spec", type=Path, default=SPEC)
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help="scenarios a chunk (default: chunk_size_for the scheduler's threads)")
+    p.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="counts, rising")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--pin", action="store_true", help="worker i on core i (taskset)")
+    args = p.parse_args(argv)
+    if args.workers != sorted(set(args.workers)) or args.workers[0] < 1 or args.repeats < 1:
+        p.error("--workers: distinct rising counts >= 1; --repeats >= 1")
+    if args.chunk_size is not None and args.chunk_size < 1:
+        p.error("--chunk-size: at least 1")
+    from distributed import Client
+
+    cases: list[dict[str, object]] = []
+    with tempfile.TemporaryDirectory(prefix="dask_scaling-") as tmp, scheduler(
+            Path(tmp)) as (address, workers), Client(address, set_as_default=False) as client:
+        spec = spec_with_chunk_size(args.spec, args.chunk_size, Path(tmp))
+        one: float | None = None
+        for w in args.workers:
+            cores = sorted(os.sched_getaffinity(0))
+            while len(workers) < w:
+                workers.append(_worker(address, cores[len(workers) % len(cores)]
+                                       if args.pin else None, Path(tmp)))
+            client.wait_for_workers(w, timeout=START_BOUND_S)
+            first_call_s = client.run(_warm)
+            runs = measure(address, spec, args.repeats, Path(tmp))
+            print(_line(w, runs, one), flush=True)
+            one = one or max(float(r["scenarios_per_s"]) for r in runs)
+            cases.append({"workers": w, "first_call_s": first_call_s, "runs": runs})
+    path = write_result("dask_scaling", {
+        "command": " ".join([Path(sys.executable).name, *sys.argv]), "machine": machine_info(),
+        "spec": str(args.spec), "chunk_size": args.chunk_size, "pin": args.pin,
+        "cases": cases})
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
