@@ -53,8 +53,11 @@ if TYPE_CHECKING:
 
 FORMATS = ("parquet", "csv")
 DEFAULT_CHUNK_SIZE = 256  # scenarios a chunk in this process, when the spec gives none
-# On Dask, when the spec gives none (chunk_size_for); measured by benchmarks/dask_scaling.py
-CHUNKS_PER_THREAD = 4
+# On Dask, when the spec gives none (chunk_size_for; benchmarks/dask_scaling.py measures it).
+# With one of two workers slowed by a fifth (other jobs on its core), 4 chunks a thread lose
+# about 15 % at the end (the other runs 5 of the 8), 8 chunks about 3 % (9 of 16); a chunk's
+# own cost, about 20 ms on a busy 2-core VM, is then 3 % of a 2 M-step chunk.
+CHUNKS_PER_THREAD = 8
 MIN_CHUNK_STEPS = 2_000_000  # vehicle-steps: about 0.4 s at 5 M vehicle-steps/s on one core
 MAX_CHUNK_STEPS = 50_000_000  # about 10 s
 

@@ -228,15 +228,15 @@ def test_workers_change_nothing_but_the_threads(small, tmp_path):
 
 
 @pytest.mark.parametrize("n, steps, threads, size", [
-    (8000, 7000, 2, 1000),  # 56 M vehicle-steps: 4 chunks a thread, 7 M steps each
-    (8000, 7000, 1, 2000),
+    (8000, 7000, 2, 500),  # 56 M vehicle-steps: 8 chunks a thread, 3.5 M steps each
+    (8000, 7000, 1, 1000),
     (1000, 10000, 4, 125),  # 10 M: 2 M steps a chunk allow 5, rounded up to 2 a thread
     (180, 7000, 2, 90),  # 1.26 M: under 2 M steps, yet one chunk a thread
     (3, 10000, 4, 1),  # fewer scenarios than threads: one each
     (1_000_000, 10000, 2, 5000),  # 10^10: chunks of at most 50 M steps
 ])
 def test_the_dask_chunk_size_policy(n, steps, threads, size):
-    """Hand-worked: CHUNKS_PER_THREAD = 4 a thread, at least 2 M and at most 50 M
+    """Hand-worked: CHUNKS_PER_THREAD = 8 a thread, at least 2 M and at most 50 M
     vehicle-steps a chunk, a whole number of chunks a thread, at least one a thread."""
     from studies.sweep import chunk_size_for
 
