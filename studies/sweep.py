@@ -193,11 +193,15 @@ def _connected(scheduler: str | None) -> Iterator[Client | None]:
                 Client(cluster, set_as_default=False) as client:
             yield client
         return
-    try:
-        client = Client(scheduler, timeout="20s", set_as_default=False)
-    except (ValueError, TypeError) as exc:  # not an address (a scheduler that is not there:
-        raise SweepError(f"--scheduler {scheduler}: {exc}") from None  # OSError, named below)
-    with client:
+    from distributed.comm import get_address_host_port
+
+    try:  # checked before a Client is made: a half-made one hangs on its way out
+        get_address_host_port(scheduler)
+    except ValueError as exc:
+        raise SweepError(f"--scheduler {scheduler}: {exc} (give tcp://HOST:PORT or "
+                         "local:N)") from None
+    # no scheduler there: OSError after the timeout, printed by main
+    with Client(scheduler, timeout="20s", set_as_default=False) as client:
         yield client
 
 

@@ -279,3 +279,13 @@ def test_a_dir_keeps_the_chunk_size_its_first_run_chose(tmp_path):
 def test_workers_are_refused_with_a_scheduler(tmp_path):
     assert main([str(write(tmp_path, SMALL)), "--out-dir", str(tmp_path / "o"), "--workers",
                  "2", "--scheduler", "local:2"]) == 1
+
+
+@pytest.mark.parametrize("address", ["foo", "udp://127.0.0.1:5", "tcp://127.0.0.1:port",
+                                     "local:0", "local:x"])
+def test_a_bad_scheduler_address_is_refused_naming_it(tmp_path, capsys, address):
+    assert main([str(write(tmp_path, SMALL)), "--out-dir", str(tmp_path / "o"),
+                 "--scheduler", address]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"sweep: --scheduler {address}: ")
+    assert not (tmp_path / "o").exists()
