@@ -1,18 +1,20 @@
 """Sweep throughput on Dask against the number of workers (issue 12: W workers should reach at
 least 0.8 W times one worker's rate when each has a core of its own).
 
-A real `dask scheduler` and `dask worker` processes over tcp on 127.0.0.1 (`--nthreads 1`,
-no nanny; this checkout's packages on their PYTHONPATH), first one worker, then two (then
-`--workers`' next counts). Each worker is warmed first (numba compiles every law's loop in it,
-`first_call_s` in the record), so the rate is the workers' own and not their compile; then the
-same sweep is run `--repeats` times into fresh directories, `studies.sweep.run_sweep` here as
-the client, and its scenarios / `run_wall_s` (connection, chunking, every chunk written) is the
-rate. The spec is `--spec` (default: the bundled qv_gain_search.toml, 8,000 scenarios, 56 M
-vehicle-steps) with its chunk_size taken out, so `studies.sweep.chunk_size_for` sizes the chunks
-for the threads the scheduler reports, or set to `--chunk-size`. Prints best and worst per W and
-the ratio of the best rates, and writes runs/bench/dask_scaling.json with the machine, its load
-before each run, and the command. Figures depend on what else runs on the machine: quote them
-with its load (`uptime`).
+Real `dask scheduler` and `dask worker` processes over tcp on 127.0.0.1 (`--nthreads 1`, no
+nanny; this checkout's packages on their PYTHONPATH): one scheduler with one worker, one with
+two (one per count of `--workers`). Each worker is warmed first (numba compiles every law's loop
+in it, `first_call_s` in the record), so the rate is the workers' own and not their compile.
+Then, `--repeats` rounds, the same sweep runs on each scheduler in turn, back to back (an idle
+worker costs nothing; a round's runs see much the same load from other jobs), each into a fresh
+directory, `studies.sweep.run_sweep` here as the client; scenarios / `run_wall_s` (connection,
+chunking, every chunk written) is the rate. The spec is `--spec` (default: the bundled
+qv_gain_search.toml, 8,000 scenarios, 56 M vehicle-steps) with its chunk_size taken out, so
+`studies.sweep.chunk_size_for` sizes the chunks for the threads the scheduler reports, or set
+to `--chunk-size`. Prints best and worst per W, the ratio of the best rates and the median of
+the rounds' ratios, and writes runs/bench/dask_scaling.json with the machine, the load before
+each run and the command. Figures depend on what else runs on the machine: quote them with its
+load (`uptime`).
 
     .venv/bin/python benchmarks/dask_scaling.py [--workers 1 2] [--repeats 3] [--pin]
 """
@@ -28,7 +30,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -121,30 +123,55 @@ def spec_with_chunk_size(spec: Path, chunk_size: int | None, out_dir: Path) -> P
     return path
 
 
-def measure(address: str, spec: Path, repeats: int, out_dir: Path) -> list[dict[str, object]]:
+def run_once(address: str, spec: Path, out_dir: Path) -> dict[str, object]:
+    """One sweep of `spec` into a fresh directory, on the scheduler at `address`."""
     from studies.sweep import run_sweep
 
-    runs = []
-    for r in range(repeats):
-        load = os.getloadavg()[0]
-        s = run_sweep(spec, out_dir / f"run-{time.monotonic_ns()}-{r}", scheduler=address,
-                      recording=False, progress=False)
-        runs.append({"load_1min_before": load, "run_wall_s": s["run_wall_s"],
-                     "scenarios": s["scenarios"], "vehicle_steps": s["vehicle_steps_run"],
-                     "chunk_size": s["chunk_size"], "chunks": s["chunks_run"],
-                     "scenarios_per_s": s["scenarios"] / s["run_wall_s"]})
-    return runs
+    load = os.getloadavg()[0]
+    s = run_sweep(spec, out_dir / f"run-{time.monotonic_ns()}", scheduler=address,
+                  recording=False, progress=False)
+    return {"load_1min_before": load, "run_wall_s": s["run_wall_s"],
+            "scenarios": s["scenarios"], "vehicle_steps": s["vehicle_steps_run"],
+            "chunk_size": s["chunk_size"], "chunks": s["chunks_run"],
+            "scenarios_per_s": s["scenarios"] / s["run_wall_s"]}
 
 
-def _line(w: int, runs: list[dict[str, object]], one: float | None) -> str:
+def cluster(stack: ExitStack, w: int, pin: bool, log_dir: Path) -> tuple[str, list[float]]:
+    """A scheduler with `w` registered, warmed one-thread workers (closed with `stack`): its
+    address and each worker's first-call (compile) seconds."""
+    from distributed import Client
+
+    address, workers = stack.enter_context(scheduler(log_dir))
+    cores = sorted(os.sched_getaffinity(0))
+    for i in range(w):
+        workers.append(_worker(address, cores[i % len(cores)] if pin else None, log_dir))
+    with Client(address, set_as_default=False) as client:
+        client.wait_for_workers(w, timeout=START_BOUND_S)
+        return address, list(client.run(_warm).values())
+
+
+def _line(w: int, runs: list[dict[str, object]]) -> str:
     rates = [float(r["scenarios_per_s"]) for r in runs]
     steps = float(runs[0]["vehicle_steps"]) / float(runs[0]["scenarios"])
-    ratio = "" if one is None else f"; best / W=1's best {max(rates) / one:.2f} (target " \
-        f">= {0.8 * w:.1f})"
     loads = ", ".join(f"{float(r['load_1min_before']):.2f}" for r in runs)
     return (f"W={w}: {max(rates):7.1f} scenarios/s best ({max(rates) * steps / 1e6:.2f} M "
             f"vehicle-steps/s), {min(rates):7.1f} worst of {len(rates)}; chunks "
-            f"{runs[0]['chunks']} of {runs[0]['chunk_size']}, load before each {loads}{ratio}")
+            f"{runs[0]['chunks']} of {runs[0]['chunk_size']}; load before each {loads}")
+
+
+def _ratios(counts: list[int], runs: dict[int, list[dict[str, object]]]) -> list[str]:
+    """Per W > 1: its best rate over W=1's best, and the median of the rounds' ratios (the
+    runs of one round are back to back, so they saw much the same load)."""
+    out = []
+    one = [float(r["scenarios_per_s"]) for r in runs[counts[0]]]
+    for w in counts[1:]:
+        rates = [float(r["scenarios_per_s"]) for r in runs[w]]
+        rounds = sorted(a / b for a, b in zip(rates, one, strict=True))
+        out.append(f"W={w} / W={counts[0]}: best {max(rates) / max(one):.2f}, median of the "
+                   f"rounds {rounds[len(rounds) // 2]:.2f} (rounds "
+                   f"{', '.join(f'{r:.2f}' for r in rounds)}); target >= "
+                   f"{0.8 * w / counts[0]:.1f}")
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -153,35 +180,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--chunk-size", type=int, default=None,
                    help="scenarios a chunk (default: chunk_size_for the scheduler's threads)")
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="counts, rising")
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=3, help="rounds (one run of each W)")
     p.add_argument("--pin", action="store_true", help="worker i on core i (taskset)")
     args = p.parse_args(argv)
     if args.workers != sorted(set(args.workers)) or args.workers[0] < 1 or args.repeats < 1:
         p.error("--workers: distinct rising counts >= 1; --repeats >= 1")
     if args.chunk_size is not None and args.chunk_size < 1:
         p.error("--chunk-size: at least 1")
-    from distributed import Client
-
-    cases: list[dict[str, object]] = []
-    with tempfile.TemporaryDirectory(prefix="dask_scaling-") as tmp, scheduler(
-            Path(tmp)) as (address, workers), Client(address, set_as_default=False) as client:
+    with tempfile.TemporaryDirectory(prefix="dask_scaling-") as tmp, ExitStack() as stack:
         spec = spec_with_chunk_size(args.spec, args.chunk_size, Path(tmp))
-        one: float | None = None
-        for w in args.workers:
-            cores = sorted(os.sched_getaffinity(0))
-            while len(workers) < w:
-                workers.append(_worker(address, cores[len(workers) % len(cores)]
-                                       if args.pin else None, Path(tmp)))
-            client.wait_for_workers(w, timeout=START_BOUND_S)
-            first_call_s = client.run(_warm)
-            runs = measure(address, spec, args.repeats, Path(tmp))
-            print(_line(w, runs, one), flush=True)
-            one = one or max(float(r["scenarios_per_s"]) for r in runs)
-            cases.append({"workers": w, "first_call_s": first_call_s, "runs": runs})
+        clusters = {w: cluster(stack, w, args.pin, Path(tmp)) for w in args.workers}
+        runs: dict[int, list[dict[str, object]]] = {w: [] for w in args.workers}
+        for _ in range(args.repeats):
+            for w, (address, _first) in clusters.items():
+                runs[w].append(run_once(address, spec, Path(tmp)))
+    for w in args.workers:
+        print(_line(w, runs[w]))
+    for line in _ratios(args.workers, runs):
+        print(line)
     path = write_result("dask_scaling", {
         "command": " ".join([Path(sys.executable).name, *sys.argv]), "machine": machine_info(),
         "spec": str(args.spec), "chunk_size": args.chunk_size, "pin": args.pin,
-        "cases": cases})
+        "cases": [{"workers": w, "first_call_s": clusters[w][1], "runs": runs[w]}
+                  for w in args.workers]})
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
