@@ -13,8 +13,9 @@ qv_gain_search.toml, 8,000 scenarios, 56 M vehicle-steps) with its chunk_size ta
 `studies.sweep.chunk_size_for` sizes the chunks for the threads the scheduler reports, or set
 to `--chunk-size`. Prints best and worst per W, the ratio of the best rates and the median of
 the rounds' ratios, and writes runs/bench/dask_scaling.json with the machine, the load before
-each run and the command. Figures depend on what else runs on the machine: quote them with its
-load (`uptime`).
+each run, the cores other jobs kept busy during it (psutil: the machine's busy CPU time less
+this benchmark's processes') and the command. Figures depend on what else runs on the machine:
+quote them with that.
 
     .venv/bin/python benchmarks/dask_scaling.py [--workers 1 2] [--repeats 3] [--pin]
 """
@@ -37,6 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT))  # this checkout's packages, as its workers get them
 
+import psutil  # noqa: E402
 from machine import machine_info, write_result  # noqa: E402
 
 SPEC = ROOT / "studies" / "specs" / "qv_gain_search.toml"
@@ -83,17 +85,18 @@ def _worker(address: str, core: int | None, log_dir: Path) -> subprocess.Popen:
 
 @contextmanager
 def scheduler(log_dir: Path) -> Iterator[tuple[str, list[subprocess.Popen]]]:
-    """A `dask scheduler` on 127.0.0.1 (a free port), its address and a list for the workers
-    started on it; every process is killed at the end."""
+    """A `dask scheduler` on 127.0.0.1 (a free port): its address and a list of processes, the
+    scheduler's, to which the workers started on it are added; every one is killed at the
+    end."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
          "--dashboard-address", "127.0.0.1:0", "--no-dashboard"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV, cwd=ROOT)
-    workers: list[subprocess.Popen] = []
+    procs = [proc]
     try:
-        yield _scheduler_address(proc, START_BOUND_S), workers
+        yield _scheduler_address(proc, START_BOUND_S), procs
     finally:
-        for p in [*workers, proc]:
+        for p in reversed(procs):
             if p.poll() is None:
                 p.kill()
             p.wait()
@@ -123,40 +126,62 @@ def spec_with_chunk_size(spec: Path, chunk_size: int | None, out_dir: Path) -> P
     return path
 
 
-def run_once(address: str, spec: Path, out_dir: Path) -> dict[str, object]:
-    """One sweep of `spec` into a fresh directory, on the scheduler at `address`."""
+def _cpu_s(pids: Sequence[int]) -> tuple[float, float, float]:
+    """CPU seconds so far: the machine's busy ones, the steal (other VMs), and those of `pids`
+    (this process, its schedulers and workers)."""
+    t = psutil.cpu_times()
+    busy = sum(t) - t.idle - t.iowait - t.steal - t.guest - t.guest_nice
+    ours = 0.0
+    for pid in pids:
+        c = psutil.Process(pid).cpu_times()
+        ours += c.user + c.system
+    return busy, t.steal, ours
+
+
+def run_once(address: str, spec: Path, out_dir: Path, pids: Sequence[int]) -> dict[str, object]:
+    """One sweep of `spec` into a fresh directory, on the scheduler at `address`, and the cores
+    that other jobs kept busy meanwhile (all busy CPU time but that of `pids`, over the wall
+    time)."""
     from studies.sweep import run_sweep
 
     load = os.getloadavg()[0]
+    t0, before = time.perf_counter(), _cpu_s(pids)
     s = run_sweep(spec, out_dir / f"run-{time.monotonic_ns()}", scheduler=address,
                   recording=False, progress=False)
-    return {"load_1min_before": load, "run_wall_s": s["run_wall_s"],
+    wall, after = time.perf_counter() - t0, _cpu_s(pids)
+    busy, steal, ours = (b - a for a, b in zip(before, after, strict=True))
+    return {"load_1min_before": load, "other_jobs_cores": (busy - ours) / wall,
+            "steal_cores": steal / wall, "ours_cores": ours / wall,
+            "run_wall_s": s["run_wall_s"],
             "scenarios": s["scenarios"], "vehicle_steps": s["vehicle_steps_run"],
             "chunk_size": s["chunk_size"], "chunks": s["chunks_run"],
             "scenarios_per_s": s["scenarios"] / s["run_wall_s"]}
 
 
-def cluster(stack: ExitStack, w: int, pin: bool, log_dir: Path) -> tuple[str, list[float]]:
+def cluster(stack: ExitStack, w: int, pin: bool, log_dir: Path,
+            ) -> tuple[str, list[float], list[int]]:
     """A scheduler with `w` registered, warmed one-thread workers (closed with `stack`): its
-    address and each worker's first-call (compile) seconds."""
+    address, each worker's first-call (compile) seconds, and the processes' ids."""
     from distributed import Client
 
-    address, workers = stack.enter_context(scheduler(log_dir))
+    address, procs = stack.enter_context(scheduler(log_dir))
     cores = sorted(os.sched_getaffinity(0))
     for i in range(w):
-        workers.append(_worker(address, cores[i % len(cores)] if pin else None, log_dir))
+        procs.append(_worker(address, cores[i % len(cores)] if pin else None, log_dir))
     with Client(address, set_as_default=False) as client:
         client.wait_for_workers(w, timeout=START_BOUND_S)
-        return address, list(client.run(_warm).values())
+        return address, list(client.run(_warm).values()), [p.pid for p in procs]
 
 
 def _line(w: int, runs: list[dict[str, object]]) -> str:
     rates = [float(r["scenarios_per_s"]) for r in runs]
     steps = float(runs[0]["vehicle_steps"]) / float(runs[0]["scenarios"])
     loads = ", ".join(f"{float(r['load_1min_before']):.2f}" for r in runs)
+    others = ", ".join(f"{float(r['other_jobs_cores']):.2f}" for r in runs)
     return (f"W={w}: {max(rates):7.1f} scenarios/s best ({max(rates) * steps / 1e6:.2f} M "
             f"vehicle-steps/s), {min(rates):7.1f} worst of {len(rates)}; chunks "
-            f"{runs[0]['chunks']} of {runs[0]['chunk_size']}; load before each {loads}")
+            f"{runs[0]['chunks']} of {runs[0]['chunk_size']}; load before each {loads}; "
+            f"cores other jobs kept busy {others}")
 
 
 def _ratios(counts: list[int], runs: dict[int, list[dict[str, object]]]) -> list[str]:
@@ -190,10 +215,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="dask_scaling-") as tmp, ExitStack() as stack:
         spec = spec_with_chunk_size(args.spec, args.chunk_size, Path(tmp))
         clusters = {w: cluster(stack, w, args.pin, Path(tmp)) for w in args.workers}
+        pids = [os.getpid(), *(pid for c in clusters.values() for pid in c[2])]
         runs: dict[int, list[dict[str, object]]] = {w: [] for w in args.workers}
         for _ in range(args.repeats):
-            for w, (address, _first) in clusters.items():
-                runs[w].append(run_once(address, spec, Path(tmp)))
+            for w, (address, _first, _pids) in clusters.items():
+                runs[w].append(run_once(address, spec, Path(tmp), pids))
     for w in args.workers:
         print(_line(w, runs[w]))
     for line in _ratios(args.workers, runs):
