@@ -237,6 +237,21 @@ def test_vehicle_resends_request_five_times_then_cancels_and_keeps_old_mission()
     assert server.items == tuple(old) and rec.changed == []
 
 
+def test_a_resend_due_at_its_deadline_is_sent_there_so_the_deadline_moves_on() -> None:
+    """Found by the fuzzing (tests/test_fuzz_node.py): an upload begun at 0.001 s is resent at
+    0.501 s, due again at 0.501 + 0.5 = 1.001 s; there 1.001 - 0.501 is 0.4999999999999999 in
+    floating point, so the resend was not sent and next_deadline() stayed at 1.001 s, in the
+    past once the tick returned: the autopilot's loop would spin on it until the clock moved."""
+    server = make_server(Recorder(), waypoints(2))
+    server.handle(from_gcs(m.MAVLink_mission_count_message(1, 1, 3, 0)), 0.001)
+    t = 0.001
+    for _ in range(2):
+        t = server.next_deadline()
+        assert [o.get_type() for o in server.tick(t)] == ["MISSION_REQUEST_INT"]
+        assert server.next_deadline() > t
+    assert t == 0.001 + 0.5 + 0.5
+
+
 def test_out_of_sequence_item_is_dropped_and_the_expected_one_re_requested() -> None:
     rec = Recorder()
     server = make_server(rec)

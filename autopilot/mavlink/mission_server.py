@@ -245,7 +245,7 @@ class MissionServer:
     def tick(self, now_s: float) -> list[MavlinkMessage]:
         """Resend an unanswered item request, or cancel the upload once retries are used up."""
         up = self._upload
-        if up is None or now_s - up.last_sent_s < self._item_timeout_s:
+        if up is None or now_s < self.next_deadline():  # the deadline's own sum, not now - sent
             return []
         if up.retries >= self._max_retries:
             self._upload = None
