@@ -51,15 +51,24 @@ class InMemoryLink:
         except BlockingIOError:
             pass  # rung already: one byte waiting is all select() needs
 
-    def receive(self) -> list[MavlinkMessage]:
+    def receive(self, max_datagrams: int | None = None) -> list[MavlinkMessage]:
+        """The messages of the datagrams delivered, at most `max_datagrams` of them (the rest
+        wait, and the bell rings again for them), as `wire.links.UdpLink.receive`."""
         try:
             while self.sock.recv(4096):
                 pass
         except BlockingIOError:
             pass  # the bell is drained; the inbox holds what it rang for
         msgs: list[MavlinkMessage] = []
-        while self._inbox:
+        budget = len(self._inbox) if max_datagrams is None else max_datagrams
+        while self._inbox and budget > 0:
             msgs += self.codec.decode_datagram(self._inbox.popleft())
+            budget -= 1
+        if self._inbox:
+            try:
+                self._bell.send(b"\0")
+            except BlockingIOError:
+                pass  # rung already
         if msgs:
             self.peer = MEMORY_PEER
         return msgs
