@@ -41,6 +41,9 @@ MODEL_CONSTANTS = (*MODEL_CONSTANT_NAMES, DT_NAME)
 # a sample missing while later ones arrive is given up once the newest is this many steps on
 REORDER_WINDOW_STEPS = 20
 VEHICLE_RX_NAMES = (RX_BAD, RX_DROP, RX_SIGN)
+# the message each fact comes in, as the autopilot sends it (autopilot.message_builders)
+_SENT_AS = {**dict.fromkeys(MODEL_CONSTANT_NAMES, "NAMED_VALUE_FLOAT"),
+            **dict.fromkeys((DT_NAME, *VEHICLE_RX_NAMES), "NAMED_VALUE_INT")}
 CRITICAL_TEXT_WAIT_S = 0.5  # after a CRITICAL HEARTBEAT, for the STATUSTEXT that says why
 _RUNNING = (mavlink.MISSION_STATE_ACTIVE, mavlink.MISSION_STATE_COMPLETE)
 STEP_MAX = 2**24  # a record's step travels as float32: whole numbers are exact up to here
@@ -75,8 +78,11 @@ def planned_steps(plan: MissionPlan | None, dt_us: int) -> int:
 
 
 class VehicleFacts:
-    """What the vehicle tells of itself: its model constants and control step (NAMED_VALUE_*),
-    its NED origin (GPS_GLOBAL_ORIGIN), its latest RX_* receive counters."""
+    """What the vehicle tells of itself: its model constants (NAMED_VALUE_FLOAT QV_*) and
+    control step (NAMED_VALUE_INT DT_US, whole microseconds), its NED origin
+    (GPS_GLOBAL_ORIGIN), its latest RX_* receive counters (NAMED_VALUE_INT). Each name is taken
+    only in the message the vehicle sends it in: a NAMED_VALUE_FLOAT DT_US of 30000.004 would
+    make a record stamped 7,500,001 us pass for step 250 (found by tests/test_fuzz_telemetry)."""
 
     def __init__(self) -> None:
         self.constants: dict[str, float] = {}
@@ -91,6 +97,8 @@ class VehicleFacts:
         msg_type = msg.get_type()
         if msg_type in ("NAMED_VALUE_FLOAT", "NAMED_VALUE_INT"):
             name = decode_char_field(msg.name)
+            if _SENT_AS.get(name) != msg_type:
+                return
             if name in VEHICLE_RX_NAMES:
                 self.vehicle_rx[name] = int(msg.value)
             if name in MODEL_CONSTANTS:

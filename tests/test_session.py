@@ -86,6 +86,28 @@ def test_telemetry_before_the_earliest_start_is_not_taken_as_the_start() -> None
     assert run.bounds.start_step is None and not run.buffer.pending  # step 5's start came too early
 
 
+def test_the_step_is_taken_from_dt_us_as_the_vehicle_sends_it_only() -> None:
+    """Found by the fuzzing (tests/test_fuzz_telemetry.py): a NAMED_VALUE_FLOAT named DT_US
+    (the vehicle sends DT_US as a NAMED_VALUE_INT of whole microseconds) of 30000.004 replaced
+    the step, and a record stamped 7,500,001 us, not step 250 x 30,000 us, passed for step 250.
+    Likewise a QV constant comes as NAMED_VALUE_FLOAT, an RX counter as NAMED_VALUE_INT."""
+    run = MissionRun(with_truth=False)
+    run.bounds.earliest_start = 0
+    named_int, named_float = (mavlink.MAVLink_named_value_int_message,
+                              mavlink.MAVLink_named_value_float_message)
+    for msg in (named_int(0, b"DT_US", 30_000), named_float(0, b"DT_US", 30000.004),
+                named_int(0, b"QV_N1", 7), named_float(0, b"QV_N1", 2.5),
+                named_float(0, b"RX_BAD", float("nan")), named_int(0, b"RX_BAD", 3)):
+        run.on_vehicle(_through_the_wire(msg))  # none raises
+    assert run.facts.constants == {"DT_US": 30_000.0, "QV_N1": 2.5}
+    assert run.facts.vehicle_rx == {"RX_BAD": 3}
+    forged = _telemetry(250) | {"step": 250.0}
+    with pytest.raises(ValueError, match="time_usec 7500001 is not step 250"):
+        run.on_vehicle(_through_the_wire(TELEMETRY.message(7_500_001, forged)))
+    run.on_vehicle(_through_the_wire(TELEMETRY.message(7_500_000, forged)))
+    assert run.newest_step == 250
+
+
 def test_a_stalled_run_disarms_the_vehicle_and_keeps_its_recording(tmp_path: Path) -> None:
     """The per-step telemetry stops (turned off on the link, as another ground station could)
     while the SITL and the vehicle fly on: the run stalls, and its way out disarms."""
