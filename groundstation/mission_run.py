@@ -13,8 +13,9 @@ and each, in step order, a row of the recording.
 A sample that never arrives is a gap: the recording's run/info says how many
 (`telemetry_lost`); duplicates are recorded once. A record that cannot be one of the vehicle's
 steps (its step not a whole number in 0 .. 2^24, float32's exact integers, or its time_usec not
-step x DT_US, as the lockstep stamps every record) is refused (`SampleError`) before it touches
-the run: one garbled or forged frame must not move the reorder window and lose the recording.
+step x DT_US, as the lockstep stamps every record, or beyond the recording's timeline) is
+refused (`SampleError`) before it touches the run: one garbled or forged frame must not move
+the reorder window and lose the recording.
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ _SENT_AS = {**dict.fromkeys(MODEL_CONSTANT_NAMES, "NAMED_VALUE_FLOAT"),
 CRITICAL_TEXT_WAIT_S = 0.5  # after a CRITICAL HEARTBEAT, for the STATUSTEXT that says why
 _RUNNING = (mavlink.MISSION_STATE_ACTIVE, mavlink.MISSION_STATE_COMPLETE)
 STEP_MAX = 2**24  # a record's step travels as float32: whole numbers are exact up to here
+# the latest record time the recording can hold: its timeline counts int64 nanoseconds, and 2^53
+# us (285 years) is within them whatever the rounding
+TIME_USEC_MAX = 2**53
 
 
 class SampleError(ValueError):
@@ -62,6 +66,9 @@ def sample_step(values: Mapping[str, float], dt_us: float | None) -> int:
     if dt_us and values["time_usec"] != round(step * dt_us):
         raise SampleError(f"time_usec {values['time_usec']} is not step {step} x DT_US "
                           f"{dt_us:g}")
+    if values["time_usec"] > TIME_USEC_MAX:  # e.g. step 2^23 of a 2^31 us step
+        raise SampleError(f"time_usec {values['time_usec']} is beyond the recording's "
+                          f"timeline (2^53 us)")
     return step
 
 
@@ -82,7 +89,10 @@ class VehicleFacts:
     control step (NAMED_VALUE_INT DT_US, whole microseconds), its NED origin
     (GPS_GLOBAL_ORIGIN), its latest RX_* receive counters (NAMED_VALUE_INT). Each name is taken
     only in the message the vehicle sends it in: a NAMED_VALUE_FLOAT DT_US of 30000.004 would
-    make a record stamped 7,500,001 us pass for step 250 (found by tests/test_fuzz_telemetry)."""
+    make a record stamped 7,500,001 us pass for step 250 (found by tests/test_fuzz_telemetry).
+    The step is the first positive DT_US told, for the whole run: a later one (a forged frame,
+    or a SITL restarted with another step, whose steps are another simulation's) would stamp
+    later steps earlier than earlier ones, and no step is 0 us or less."""
 
     def __init__(self) -> None:
         self.constants: dict[str, float] = {}
@@ -101,6 +111,8 @@ class VehicleFacts:
                 return
             if name in VEHICLE_RX_NAMES:
                 self.vehicle_rx[name] = int(msg.value)
+            if name == DT_NAME and (msg.value <= 0 or DT_NAME in self.constants):
+                return  # the run's step is the first one told (see the class docstring)
             if name in MODEL_CONSTANTS:
                 self.constants[name] = float(msg.value)
         elif msg_type == "GPS_GLOBAL_ORIGIN":

@@ -108,6 +108,46 @@ def test_the_step_is_taken_from_dt_us_as_the_vehicle_sends_it_only() -> None:
     assert run.newest_step == 250
 
 
+def test_the_runs_step_is_the_first_dt_us_told(tmp_path: Path) -> None:
+    """Found by the fuzzing: a DT_US of 1 us told mid-run let step 8 be stamped 8 us, before
+    step 5's 150,000 us, and the recording's steps went back in time; a DT_US of 0 turned the
+    time check off. The first positive DT_US is the run's step."""
+    run = MissionRun(with_truth=False)
+    run.bounds.earliest_start = 0
+    dt_us = mavlink.MAVLink_named_value_int_message
+    run.on_vehicle(_through_the_wire(dt_us(0, b"DT_US", 0)))
+    assert "DT_US" not in run.facts.constants
+    run.on_vehicle(_through_the_wire(dt_us(0, b"DT_US", 30_000)))
+    for step in range(START, START + 3):
+        run.on_vehicle(_through_the_wire(TELEMETRY.message(step * 30_000, _telemetry(step))))
+    for forged in (1, 0, -5):
+        run.on_vehicle(_through_the_wire(dt_us(0, b"DT_US", forged)))
+    assert run.facts.constants["DT_US"] == 30_000.0
+    with pytest.raises(ValueError, match="time_usec 8 is not step 8 x DT_US 30000"):
+        run.on_vehicle(_through_the_wire(TELEMETRY.message(8, _telemetry(8))))
+    with Recorder(tmp_path / "dt.rrd", recording_name="dt") as rec:
+        run.commit(rec, DT_S, final=True)
+    series = read_recording(tmp_path / "dt.rrd").scalars["errors/position/x"]
+    assert list(series.step) == [START, START + 1, START + 2]
+
+
+def test_a_record_beyond_the_recordings_timeline_is_refused(tmp_path: Path) -> None:
+    """Found by the fuzzing: step 2^23 of a 2^31 - 1 us step (DT_US is an int32) is stamped
+    1.8e16 us, 1.8e19 ns, beyond the recording's int64 nanoseconds: the commit raised
+    OverflowError out of the flight loop. Such a record is refused, as a garbled one is."""
+    run = MissionRun(with_truth=False)
+    run.bounds.earliest_start = 0
+    dt_us = 2**31 - 1
+    run.on_vehicle(_through_the_wire(mavlink.MAVLink_named_value_int_message(
+        0, b"DT_US", dt_us)))
+    values = _telemetry(2**23) | {"mission_time_s": 0.0}
+    with pytest.raises(ValueError, match="beyond the recording's timeline"):
+        run.on_vehicle(_through_the_wire(TELEMETRY.message(2**23 * dt_us, values)))
+    with Recorder(tmp_path / "late.rrd", recording_name="late") as rec:
+        run.commit(rec, DT_S, final=True)
+    assert list(run.recorded.steps) == []
+
+
 def test_a_stalled_run_disarms_the_vehicle_and_keeps_its_recording(tmp_path: Path) -> None:
     """The per-step telemetry stops (turned off on the link, as another ground station could)
     while the SITL and the vehicle fly on: the run stalls, and its way out disarms."""
