@@ -28,7 +28,7 @@ from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 SUITE_MESSAGES = 200_000
-SHARES = {"node": 140_000, "sitl": 30_000, "telemetry": 30_000}
+SHARES = {"node": 110_000, "sitl": 70_000, "telemetry": 20_000}
 assert sum(SHARES.values()) >= SUITE_MESSAGES
 
 PROFILE = os.environ.get("FUZZ_PROFILE", "suite")

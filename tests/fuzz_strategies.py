@@ -4,9 +4,9 @@ field from its type's extremes and randoms, built from a short byte string that 
 Every message class of `mavlink.mavlink_map` is described once by its constructor's fields
 (`fieldnames` with their `fieldtypes`; `array_lengths` follow `ordered_fieldnames`, the wire's
 order): `FieldSpec`. A message is built from a blob of
-`MESSAGE_BLOB` bytes: two bytes choose the class (from a weighted table, `MessageMix`: the
-messages a receiver handles are drawn more often than the rest), one selector byte per field
-chooses its value, and a PRNG seeded with the whole blob supplies the randoms:
+`MESSAGE_BLOB` bytes (or fewer): two bytes choose the class (from a weighted table,
+`MessageMix`: the messages a receiver handles are drawn more often than the rest), one selector
+byte per field chooses its value, and a PRNG seeded with the whole blob supplies the randoms:
 
 - selector 0: zero (0, 0.0, b""): a blob shrunk to zeros is the simplest message;
 - 1..127: a value from the field's pools: values plausible for that field (the commands the node
@@ -42,8 +42,7 @@ from wire.codec import FLOAT32_MAX, MavlinkMessage, mavlink
 from wire.messages import DT_NAME, FAULT_NAME, FULL_SCALE_NAMES, SPEED_NAME
 from wire.records import FAULT_PREFIX, MODEL_CONSTANT_NAMES, RX_BAD, RX_DROP, RX_SIGN
 
-MESSAGE_BLOB = 18  # bytes: 2 choose the class, 12 are field selectors, the whole seeds the PRNG
-_SELECTORS = MESSAGE_BLOB - 6
+MESSAGE_BLOB = 18  # bytes: 2 choose the class, the rest are field selectors; all seed the PRNG
 _F32 = struct.Struct("<f")
 _D64 = struct.Struct("<d")
 
@@ -101,6 +100,7 @@ PLAUSIBLE: dict[str, tuple[object, ...]] = {
     "SET_POSITION_TARGET_LOCAL_NED.y": (6.0, 40.0, 4000.0, -3.4e38),
     "MANUAL_CONTROL.x": (500, -500, 1000, -1000, 32767), "MANUAL_CONTROL.r": (250, -1000, 32767),
     "time_usec": (0, 30000, 60000, 90000, 3000000, 29999, 1),
+    "HIL_ACTUATOR_CONTROLS.mode": (128, 129, 0), "HIL_ACTUATOR_CONTROLS.flags": (1,),
     "HEARTBEAT.type": (_M.MAV_TYPE_GCS, _M.MAV_TYPE_SUBMARINE),
     "NAMED_VALUE_INT.value": (30000, 0, -30000, 2, 2**31 - 1),
     "NAMED_VALUE_FLOAT.value": (5000.0, 1.0, 0.0, 50.0, -1.0, 1e-30),
@@ -250,9 +250,9 @@ def build_message(cls: type, blob: bytes, extra: Mapping[str, Sequence[object]] 
     """A message of `cls` from `blob` (its selectors from byte 2 on); `extra`: values that are
     plausible now (the SITL's current time_usec), drawn for those fields one time in three."""
     rng = random.Random(blob)
-    args = []
+    args, selectors = [], len(blob) - 2
     for j, spec in enumerate(SPECS[cls]):
-        selector = blob[2 + j] if j < _SELECTORS else rng.randrange(256)
+        selector = blob[2 + j] if j < selectors else rng.randrange(256)
         now = extra.get(spec.name)
         if now and selector and rng.random() < 1 / 3:
             args.append(clamp(spec, rng.choice(now)))
