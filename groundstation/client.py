@@ -67,9 +67,12 @@ READY_STATES = frozenset({mavlink.MAV_STATE_STANDBY, mavlink.MAV_STATE_ACTIVE})
 
 
 GCS_HEARTBEAT_S = 1.0  # our HEARTBEAT's period, as MAVLink asks of every component
-# datagrams read from one socket a poll: a vehicle sending faster than we decode cannot keep us
-# from our own HEARTBEAT (its ground-station failsafe) or from the other sockets
+# a poll reads a socket in batches of DATAGRAMS_PER_POLL until it is empty or RECEIVE_BUDGET_S
+# has passed: a vehicle (or a flood) faster than we decode keeps us neither from our own
+# HEARTBEAT (the vehicle's ground-station failsafe) nor from the other sockets, and a burst is
+# still taken whole while there is time
 DATAGRAMS_PER_POLL = 256
+RECEIVE_BUDGET_S = 0.05
 VEHICLE_HOLD_S = 2.0  # a vehicle silent this long may be replaced by another (a restarted one)
 REFUSED_MAX = 64  # other senders on our ports remembered (`refused`), the oldest forgotten
 
@@ -197,19 +200,29 @@ class VehicleConnection:
         got: list[MavlinkMessage] = []
         for sock in ready:
             name, link = by_sock[sock]
-            try:
-                msgs = link.receive(DATAGRAMS_PER_POLL)
-            except Exception as exc:
-                self._fault(RECEIVE, f"receive on {name or 'the vehicle link'}", exc)
-                continue
-            for msg in msgs:
-                if name is None:
-                    if self.system_id is not None and msg.get_srcSystem() != self.system_id:
-                        continue  # another vehicle's (sent to our port before ours was heard)
-                    self._dispatch_vehicle(msg)
-                    got.append(msg)
-                else:
-                    self._to_listeners(self.extra_listeners[name], msg, name)
+            budget_end = time.monotonic() + RECEIVE_BUDGET_S
+            while True:
+                got += self._take(name, link)
+                if time.monotonic() >= budget_end or not select.select([sock], [], [], 0.0)[0]:
+                    break
+        return got
+
+    def _take(self, name: str | None, link: Link) -> list[MavlinkMessage]:
+        """One batch of a link's datagrams, dispatched; the vehicle's messages among them."""
+        try:
+            msgs = link.receive(DATAGRAMS_PER_POLL)
+        except Exception as exc:
+            self._fault(RECEIVE, f"receive on {name or 'the vehicle link'}", exc)
+            return []
+        got: list[MavlinkMessage] = []
+        for msg in msgs:
+            if name is None:
+                if self.system_id is not None and msg.get_srcSystem() != self.system_id:
+                    continue  # another vehicle's (sent to our port before ours was heard)
+                self._dispatch_vehicle(msg)
+                got.append(msg)
+            else:
+                self._to_listeners(self.extra_listeners[name], msg, name)
         return got
 
     def _dispatch_vehicle(self, msg: MavlinkMessage) -> None:

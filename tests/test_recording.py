@@ -240,6 +240,9 @@ _CHILD = textwrap.dedent(
         raise SystemExit(0)
 
     signal.signal(signal.SIGTERM, on_sigterm)
+    # Python's own SIGINT handler (KeyboardInterrupt), even where the child was started with
+    # SIGINT ignored (a background job of a shell), which Python would otherwise keep
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     _log_run(rec, range(n), 0.1)
     if mode == "flush":
         rec.flush()
