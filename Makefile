@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo lint paper bench bench-batch soak clean
+.PHONY: venv test demo lint paper bench bench-batch soak fuzz clean
 
 venv: $(STAMP)
 
@@ -39,6 +39,17 @@ bench-batch: venv
 
 soak: venv
 	$(PY) benchmarks/soak.py
+
+# the fuzzing tests' longer campaign (tests/fuzz_campaign.py): FUZZ_SECONDS of rounds, each
+# seeded from FUZZ_SEED (printed; give the same one to replay), figures said at the end
+FUZZ_SECONDS ?= 600
+ifndef FUZZ_SEED
+FUZZ_SEED := $(shell date +%s)
+endif
+fuzz: venv
+	@echo "make fuzz: FUZZ_SEED=$(FUZZ_SEED) FUZZ_SECONDS=$(FUZZ_SECONDS)"
+	FUZZ_PROFILE=fuzz FUZZ_SEED=$(FUZZ_SEED) FUZZ_SECONDS=$(FUZZ_SECONDS) $(PY) -m pytest -q \
+	  -p no:cacheprovider tests/test_fuzz_node.py tests/test_fuzz_sitl.py tests/test_fuzz_telemetry.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

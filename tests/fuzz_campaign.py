@@ -65,7 +65,7 @@ class Tally:
         rate = self.messages / self.seconds if self.seconds else 0.0
         return (f"fuzz {self.name}: {self.messages:,} generated messages (+{self.protocol:,} "
                 f"set-up messages) in {self.examples:,} examples, {self.seconds:.1f} s, "
-                f"{rate:,.0f} messages/s" + (f", {len(self.rounds)} rounds" if self.rounds
+                f"{rate:,.0f} messages/s" + (f", rounds: {len(self.rounds)}" if self.rounds
                                              else ""))
 
 
