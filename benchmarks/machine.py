@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 OUT_DIR = ROOT / "runs" / "bench"
 
 
-def _cpu_model() -> str:
+def cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -26,7 +26,7 @@ def _cpu_model() -> str:
 
 def machine_info() -> dict[str, object]:
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    return {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "cpu": _cpu_model(),
+    return {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "cpu": cpu_model(),
             "cores": os.cpu_count(), "load_average_1min": None if load is None else load[0],
             "platform": platform.platform(), "python": platform.python_version(),
             "numpy": np.__version__}

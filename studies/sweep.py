@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import os
 import sys
 import time
@@ -46,6 +45,7 @@ from tqdm import tqdm
 from autopilot.mavlink.params import ParamError
 from studies.batch import METRIC_COLUMNS, simulate_batch
 from studies.scenarios import DT_S, Scenario, build_controller
+from studies.sweep_ranking import print_summary, rank
 from studies.sweep_spec import SweepSpec, SweepSpecError, load_spec, resolve, settings
 
 if TYPE_CHECKING:
@@ -318,39 +318,6 @@ def run_sweep(spec_path: str | Path, out_dir: Path, *, fmt: str = "parquet",
     return summary
 
 
-def _finite(x: float) -> float | None:
-    return None if math.isnan(x) or math.isinf(x) else x
-
-
-def rank(spec: SweepSpec, table: pa.Table, top: int = 5) -> dict[str, object]:
-    """Candidates (one setting of the swept axes outside report.across), judged by their worst
-    case over the `across` axes: not settled anywhere, or saturated more than the spec allows,
-    disqualifies; the rest are ranked by their worst settle time (0.05 m band)."""
-    from studies.sweep_spec import axis_column
-
-    keys = [axis_column(a.name) for a in spec.axes if a.name not in spec.across]
-    settle = table.column("settle_time_s").to_numpy()
-    sat = table.column("saturation_fraction").to_numpy()
-    cols = {k: table.column(k).to_pylist() for k in keys}
-    groups: dict[tuple[object, ...], list[int]] = {}
-    for i in range(table.num_rows):
-        groups.setdefault(tuple(cols[k][i] for k in keys), []).append(i)
-    cands = []
-    for key, idx in groups.items():
-        worst = float(np.max(np.where(np.isnan(settle[idx]), np.inf, settle[idx])))
-        worst_sat = float(np.max(sat[idx]))
-        ok = math.isfinite(worst) and worst_sat <= spec.max_saturation_fraction
-        cands.append({"setting": dict(zip(keys, key, strict=True)), "scenarios": len(idx),
-                      "worst_settle_time_s": _finite(worst), "worst_saturation_fraction":
-                      worst_sat, "qualifies": ok})
-    cands.sort(key=lambda c: (not c["qualifies"], c["worst_settle_time_s"] is None,
-                              c["worst_settle_time_s"] or 0.0, c["worst_saturation_fraction"]))
-    return {"across": list(spec.across), "keys": keys,
-            "max_saturation_fraction": spec.max_saturation_fraction,
-            "candidates": len(cands), "qualifying": sum(c["qualifies"] for c in cands),
-            "best": cands[:top]}
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m studies.sweep", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -365,25 +332,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-recording", action="store_true", help="skip sweep.rrd")
     p.add_argument("--json", action="store_true", help="print sweep.json instead of a table")
     return p
-
-
-def _print_summary(s: dict[str, object]) -> None:
-    print(f"{s['name']}: {s['scenarios']} scenarios ({s['chunks_run']} chunks run now, "
-          f"{s['run_wall_s']:.2f} s), {s['settled']} settled at 0.05 m")
-    print(f"table: {s['results']}" + (f"; recording: {s['rrd']}" if "rrd" in s else ""))
-    r = s["ranking"]
-    assert isinstance(r, dict)
-    if r["across"]:
-        print(f"candidates judged over {', '.join(r['across'])}: {r['qualifying']} of "
-              f"{r['candidates']} settle everywhere with saturation <= "
-              f"{r['max_saturation_fraction']:g}")
-    for c in r["best"]:
-        worst = c["worst_settle_time_s"]
-        setting = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                            for k, v in c["setting"].items())
-        print(f"  {'ok ' if c['qualifies'] else 'no '} worst settle "
-              f"{'not settled' if worst is None else f'{worst:7.2f} s'}, worst saturation "
-              f"{c['worst_saturation_fraction']:.3f}: {setting}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -403,7 +351,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        _print_summary(summary)
+        print_summary(summary)
     return 0
 
 

@@ -64,6 +64,9 @@ from studies.scenarios import DT_S, Scenario, vehicle_file
 from studies.tile_kernel import METRIC_NAMES, SETTLE_BAND, WIDE_BAND
 from wire import trig
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # benchmarks/
+from machine import cpu_model
+
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "kernel.c"
 CACHE = Path(tempfile.gettempdir()) / "uuv_qv_sitl_c_reference"
@@ -399,7 +402,7 @@ def measure(n: int = 1024, repeats: int = 3, tile: int = batch.TILE,
         "scenarios": n, "steps": made.steps, "vehicle_steps": vehicle_steps,
         "repeats": repeats, "load_average_before": load_before,
         "load_average_after": os.getloadavg(), "machine": platform.platform(),
-        "cpu": _cpu_model(), "gcc": gcc_version(gcc),
+        "cpu": cpu_model(), "gcc": gcc_version(gcc),
         "flags": {name: [*COMMON_FLAGS, *BUILDS[name], f"-DTILE={tile}"] for name in kernels},
         "vector_width": {name: k.width for name, k in kernels.items()},
         "tile": kernels["strict"].tile, "numba_tile": batch.TILE, "rows_s": made.seconds,
@@ -420,16 +423,6 @@ def measure(n: int = 1024, repeats: int = 3, tile: int = batch.TILE,
     out["numba_loop_over_c_tiled"] = (out["numba"]["best_loop_vehicle_steps_per_s"]
                                       / out["c_tiled"]["best_vehicle_steps_per_s"])
     return out
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 # ---------------------------------------------------------------- the command line
