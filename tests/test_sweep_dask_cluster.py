@@ -125,6 +125,8 @@ def _stop(procs: list[subprocess.Popen]) -> None:
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    """A scheduler on 127.0.0.1 (a port it picks and prints) and two one-thread workers; every
+    process killed at the end, whatever the tests did."""
     log_dir = tmp_path_factory.mktemp("dask")
     scheduler = subprocess.Popen(
         [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
@@ -146,7 +148,8 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
 
 
 def spec_copy(tmp_path: Path, name: str, **replace: str) -> Path:
-    """claim_iv.toml with whole lines replaced (`old line` -> `new line`, by the old line's key)."""
+    """claim_iv.toml with each line whose key is named replaced by the value given (a whole
+    line; "" drops it)."""
     lines = CLAIM_IV.read_text(encoding="utf-8").splitlines()
     out = [replace.get(line.split("=")[0].strip(), line) for line in lines]
     path = tmp_path / f"{name}.toml"
@@ -167,8 +170,7 @@ def assert_bitwise_equal(got: pa.Table, want: pa.Table) -> None:
     for name in want.column_names:
         a, b = got.column(name), want.column(name)
         if pa.types.is_floating(b.type):
-            assert np.array_equal(a.to_numpy().view(np.uint64), b.to_numpy().view(np.uint64)), \
-                name
+            assert a.to_numpy().tobytes() == b.to_numpy().tobytes(), name
         else:
             assert a.to_pylist() == b.to_pylist(), name
 
