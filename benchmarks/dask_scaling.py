@@ -139,9 +139,10 @@ def _cpu_s(pids: Sequence[int]) -> tuple[float, float, float]:
 
 
 def run_once(address: str, spec: Path, out_dir: Path, pids: Sequence[int]) -> dict[str, object]:
-    """One sweep of `spec` into a fresh directory, on the scheduler at `address`, and the cores
-    that other jobs kept busy meanwhile (all busy CPU time but that of `pids`, over the wall
-    time)."""
+    """One sweep of `spec` into a fresh directory, on the scheduler at `address`: its rate
+    (over `run_wall_s`: the chunks, not the spec's expansion before them), and the cores that
+    other jobs and `pids` kept busy over the whole call (busy CPU time less that of `pids`;
+    `pids`' own, the expansion here included)."""
     from studies.sweep import run_sweep
 
     load = os.getloadavg()[0]
