@@ -64,6 +64,16 @@ def for_vehicle(msg: MavlinkMessage) -> bool:
     return msg.target_system in (0, 1) and msg.target_component in (0, 1)
 
 
+def state_kind(eta: np.ndarray, nu_r: np.ndarray) -> str:
+    """"not finite"; "fine" (every speed below NORMAL); "out of bounds" (one at OUT_OF_BOUNDS
+    or more: diverging whatever the vehicle); else "unknown" (the test does not judge it)."""
+    values = [*map(float, eta), *map(float, nu_r)]
+    if not all(map(math.isfinite, values)):
+        return "not finite"
+    speed = max(map(abs, values[3:]))
+    return "fine" if speed < NORMAL else "out of bounds" if speed >= OUT_OF_BOUNDS else "unknown"
+
+
 def same_items(a: tuple[MissionItem, ...], b: tuple[MissionItem, ...]) -> bool:
     """Equal, NaN parameters included, whatever the `current` flag (a download sets it)."""
     return repr([replace(i, current=0) for i in a]) == repr([replace(i, current=0) for i in b])
@@ -152,8 +162,8 @@ class NodeWorld:
         self._note_announcement(rx)
         if fed.obs is not None:
             obs, model = fed.obs, self.model
-            event.new_state = "bad" if obs.step > model.highest_step and not self._fine(
-                obs.eta, obs.nu_r) else None
+            event.new_state = "bad" if obs.step > model.highest_step and state_kind(
+                obs.eta, obs.nu_r) in ("not finite", "out of bounds") else None
             self._note_state(obs.step, obs.eta, obs.nu_r)
             before = self._before()
             out = self.node.on_sitl(obs, self.now)
@@ -203,24 +213,17 @@ class NodeWorld:
 
     # --- the model -------------------------------------------------------------------------
 
-    @staticmethod
-    def _fine(eta: np.ndarray, nu_r: np.ndarray) -> bool:
-        values = [*map(float, eta), *map(float, nu_r)]
-        return all(map(math.isfinite, values)) and max(map(abs, values[3:])) < NORMAL
-
     def _note_state(self, step: int, eta: np.ndarray, nu_r: np.ndarray) -> None:
         """What the node takes as its last state, where the rules say it surely does."""
         model = self.model
-        values = [*map(float, eta), *map(float, nu_r)]
-        finite = all(map(math.isfinite, values))
-        speed = max(map(abs, values[3:])) if finite else math.nan
+        kind = state_kind(eta, nu_r)
         new = step > model.highest_step  # surely evaluated (no repeat, no late duplicate)
         model.highest_step = max(model.highest_step, step)
-        if not finite:
+        if kind == "not finite":
             return  # the last state stands
-        if new and (speed < NORMAL or speed >= OUT_OF_BOUNDS):
-            model.state_ok = speed < NORMAL
-        elif not (speed < NORMAL and model.state_ok):
+        if new and kind != "unknown":
+            model.state_ok = kind == "fine"
+        elif not (kind == "fine" and model.state_ok):
             model.state_ok = None
 
     def _note_announcement(self, msg: MavlinkMessage) -> None:
