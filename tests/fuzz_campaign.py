@@ -12,8 +12,9 @@ Two profiles, chosen by FUZZ_PROFILE (default `suite`):
   (printed) and its round number, so any round can be replayed; stops at the first round after
   its time is up.
 
-The too_slow and large_base_example health checks are off: the examples are long on purpose
-(a few thousand bytes of actions each), and how long one takes is this machine's, not a fault.
+The too_slow, large_base_example and data_too_large health checks are off: the examples are
+long on purpose (five to six thousand bytes of actions each, near Hypothesis's 8 KiB), and how
+long one takes is this machine's, not a fault.
 """
 
 from __future__ import annotations
