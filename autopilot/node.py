@@ -37,6 +37,7 @@ from autopilot.numeric_guard import NOT_FINITE, speed_bounds, state_trouble
 from autopilot.outbox import Outbox
 from autopilot.param_table import after_change, controller_from_params, param_specs
 from autopilot.routes import MissionHooks, build_routes
+from autopilot.sim_relay import SimParamRelay
 from autopilot.sticks import Sticks
 from autopilot.streams import SITL_READY, Streams
 from autopilot.tracking import IntegralState, hand_point
@@ -93,12 +94,15 @@ class AutopilotNode:
             params=self.params, origin=self.origin,
             speed_bounds=self._speed_bounds, model=self.model)
         self.sticks = Sticks()
+        self.sim_params = SimParamRelay(file.model, system_id,  # the SITL's, listed here
+                                        lambda msg: self._pending.to_sitl.append(msg))
         routes = build_routes(
             system_id, COMPONENT_ID, params=self.params, on_param_change=self._on_param_change,
             missions=MissionHooks(self._check_mission, self._take_mission, self._on_set_current),
             commander=self.commander, situation=self._situation, sticks=self.sticks,
             status=self.status, stream_commands=self.streams.commands(self.status),
-            on_command_fault=lambda name, exc: self._note_fault(MESSAGE, f"command {name}", exc))
+            on_command_fault=lambda name, exc: self._note_fault(MESSAGE, f"command {name}", exc),
+            relayed=self.sim_params)
         self.param_server, self.mission_server = routes.param_server, routes.mission_server
         self.commands, self._routes = routes.commands, routes
         self.state = IntegralState()

@@ -15,7 +15,7 @@ from autopilot.commander import Commander, Situation
 from autopilot.guided import TARGET_MESSAGES
 from autopilot.mavlink.commands import CommandCallback, CommandHandler, set_mission_current_callback
 from autopilot.mavlink.mission_server import MissionServer
-from autopilot.mavlink.params import ParamServer, ParamStore
+from autopilot.mavlink.params import ParamServer, ParamStore, RelayedParams
 from autopilot.sticks import Sticks
 from autopilot.vehicle_status import VehicleStatus
 from wire.codec import MavlinkMessage, mavlink
@@ -59,10 +59,11 @@ def build_routes(system_id: int, component_id: int, *, params: ParamStore,
                  commander: Commander, situation: Callable[[], Situation], sticks: Sticks,
                  status: Callable[[], VehicleStatus],
                  stream_commands: Mapping[int, CommandCallback],
-                 on_command_fault: Callable[[str, Exception], None]) -> Routes:
+                 on_command_fault: Callable[[str, Exception], None],
+                 relayed: RelayedParams | None = None) -> Routes:
     cmd, for_us = commander, (0, system_id)  # target_system of a message for this vehicle
     param_server = ParamServer(params, on_param_change, system_id=system_id,
-                               component_id=component_id)
+                               component_id=component_id, relayed=relayed)
     mission_server = MissionServer(
         system_id, component_id, validate=missions.validate, on_mission_changed=missions.taken,
         on_set_current=missions.set_current, status=status)

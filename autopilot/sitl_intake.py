@@ -1,6 +1,7 @@
 """The SITL's messages decoded, sans-IO: its announcements (the actuator full scale SIM_FS_U and
-SIM_FS_R, the step DT_US, the pace SIM_SPEED, SIM_FAULT for a step it could not integrate) and the
-ODOMETRY the control step takes, once the step and the full scale are known.
+SIM_FS_R, the step DT_US, the pace SIM_SPEED, SIM_FAULT for a step it could not integrate), its
+answers about its SIM_* parameters (relayed to the ground stations, `autopilot.sim_relay`) and
+the ODOMETRY the control step takes, once the step and the full scale are known.
 
 `SitlIntake.feed` turns one message into what the node does with it; the UDP shell only sends
 what comes back and prints what is to be said. A SITL of another actuator scale is refused
@@ -69,6 +70,9 @@ class SitlIntake:
                 if mismatch is not None:
                     raise SitlRefused(mismatch)
             return Fed()
+        if msg.get_type() in ("PARAM_VALUE", "STATUSTEXT"):  # the SIM_* parameters' (relayed)
+            node = self._node
+            return Fed(out=Outbox(broadcast=node.sim_params.from_sitl(msg, node.param_server)))
         if is_fault_message(msg):
             return Fed(out=self._node.on_sitl_fault(int(msg.value)))
         if is_dt_message(msg):
@@ -78,7 +82,9 @@ class SitlIntake:
                 return self._refused("DT_US", f"step {msg.value} us refused: it must be > 0")
             self.dt_us = int(msg.value)
             self._node.set_dt_us(self.dt_us)
-            return Fed(said=f"SITL step {self.dt_us * 1e-6:g} s")
+            # a SITL (new or restarted) is known: its SIM_* values, for the relayed list
+            return Fed(out=Outbox(to_sitl=[self._node.sim_params.request_list()]),
+                       said=f"SITL step {self.dt_us * 1e-6:g} s")
         if is_speed_message(msg):
             try:
                 self._node.sitl.set_speed(float(msg.value))

@@ -24,6 +24,7 @@ import numpy as np
 from sitl.current import CurrentField, GaussMarkovParams
 from sitl.lockstep import AutopilotWatch, LockstepSimulator, Outgoing
 from sitl.plant import Plant, initial_state
+from sitl.sim_param_server import PARAM_MESSAGES, SimParams
 from wire.cli import (
     floats,
     host_port,
@@ -32,7 +33,7 @@ from wire.cli import (
     instance_system_id,
     join_negative_values,
 )
-from wire.codec import Codec, MavlinkMessage, mavlink
+from wire.codec import Codec, MavlinkMessage
 from wire.console_log import add_verbosity_flags, process_logger, set_verbosity
 from wire.errors import MessageError, VehicleFileError
 from wire.faults import ENCODE, MESSAGE, RECEIVE, TIMESTAMP, FaultLog
@@ -41,11 +42,11 @@ from wire.messages import dt_to_usec
 from wire.records import fault_counter_messages, rx_counter_messages
 from wire.shutdown import StopFlag, stop_requested_flag
 from wire.signing import Signing, refusal_message
+from wire.sim_params import SITL_COMPONENT_ID
 from wire.spin_window import SpinWindow
 from wire.vehicle import Vehicle, load_vehicle
 
 SITL_SYSTEM_ID = 1  # instance 0's: `--instance N` makes it N + 1, its vehicle's
-SITL_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # not the autopilot (1)
 SPIN_START_S = 300e-6  # at --speed 0 the command is polled for this long until answer times
 SPIN_CAP_S = 0.0005  # are known, and never longer
 PEER_TIMEOUT_S = 2.0  # an autopilot silent this long may be replaced by another
@@ -90,6 +91,7 @@ class _Setup:
     vehicle: Vehicle
     sim: LockstepSimulator
     dt_s: float
+    sim_params: SimParams
     signing: Signing | None
     # the signing timestamp saver's failures, told from its thread, contained by the loop
     save_failures: queue.SimpleQueue[str] = field(default_factory=queue.SimpleQueue)
@@ -116,13 +118,16 @@ def _setup(args: argparse.Namespace) -> _Setup:
     save_failures: queue.SimpleQueue[str] = queue.SimpleQueue()
     signing = (Signing.from_key_file(args.signing_key_file, on_save_failed=save_failures.put)
                if args.signing_key_file is not None else None)
+    sim_params = SimParams(vehicle, dt_s, system_id=instance_system_id(args.instance),
+                           component_id=SITL_COMPONENT_ID)
     sim = LockstepSimulator(
         initial_state(vehicle, args.start), dt_us,
         lambda k, x, f, v: plant.step_floats(k * dt_s, tuple(x), f[0], f[1], float(v[0]),
                                              float(v[1]), dt_s), current_at,
         vehicle.limits, speed=args.speed, publish_truth=bool(args.truth),
+        actuators=sim_params.thrusters,
     )
-    return _Setup(vehicle, sim, dt_s, signing, save_failures)
+    return _Setup(vehicle, sim, dt_s, sim_params, signing, save_failures)
 
 
 LOG = process_logger("sitl")
@@ -142,6 +147,7 @@ class _Shell:
     def __init__(self, setup: _Setup, listen: Address, system_id: int,
                  truth: list[Address]) -> None:
         self.sim = setup.sim
+        self.sim_params = setup.sim_params
         self.truth = truth
         self.faults = FaultLog()
         self.save_failures = setup.save_failures
@@ -208,6 +214,9 @@ class _Shell:
             if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
                 self.spin.answered(time.monotonic())
             try:
+                if msg.get_type() in PARAM_MESSAGES:  # between two steps: from step k on
+                    self._on_param(msg)
+                    continue
                 self.outgoing.append(self.sim.on_message(msg, time.monotonic()))
             except Exception as exc:  # a bug in the lockstep: that message only
                 self.contain(MESSAGE, f"{msg.get_type()}", exc)
@@ -219,6 +228,14 @@ class _Shell:
         back_s = self.watch.heard(time.monotonic()) if msgs else None
         if back_s is not None:
             _say(f"an autopilot again after {back_s:.1f} s of silence")
+
+    def _on_param(self, msg: MavlinkMessage) -> None:
+        answer = self.sim_params.handle(msg, self.sim.k)
+        for text in answer.said:
+            _say(text)
+        # the change's text to the truth listeners too: what a recording of the truth keeps
+        self.outgoing.append(Outgoing(to_autopilot=[*answer.replies, *answer.events],
+                                      to_truth=list(answer.events) if self.truth else []))
 
     def _keep_time(self) -> None:
         sim, peer = self.sim, self.link.peer

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -63,6 +64,16 @@ class Outgoing:
     said: list[str] = field(default_factory=list)  # lines for the process to print
 
 
+class Actuators(Protocol):
+    """Between the command and the plant (`sitl.thrusters.ThrusterBank`): `output(k, f)` is the
+    force step k applies for the clipped command f, `taken()` commits the actuators' state once
+    the step is taken."""
+
+    def output(self, k: int, command: tuple[float, float]) -> tuple[float, float]: ...
+
+    def taken(self) -> None: ...
+
+
 StepFn = Callable[..., Sequence[float]]
 """step_fn(k, x, f, current) -> the next state: x a sequence of 6 floats (an array or a tuple,
 whichever the function returns), f the clipped (T_u, T_r), current (V_x, V_y)."""
@@ -84,6 +95,7 @@ class LockstepSimulator:
         resend_after_s: float = 0.05,
         paused_interval_s: float = 0.05,
         publish_truth: bool = True,
+        actuators: Actuators | None = None,  # None: the command acts at once and exactly
     ) -> None:
         if not 0 <= speed <= FLOAT32_MAX:  # NaN's pacing deadline would never come
             raise ValueError(f"speed must be >= 0 (0 = as fast as possible) and within "
@@ -100,6 +112,7 @@ class LockstepSimulator:
         self._limit_u, self._limit_r = float(self.limits[0]), float(self.limits[1])
         self.speed = speed
         self.publish_truth = publish_truth
+        self.actuators = actuators
         self.resend_after_s = resend_after_s
         self.paused_interval_s = paused_interval_s
         self.stats = LockstepStats()
@@ -145,6 +158,8 @@ class LockstepSimulator:
         # the one clip of the command: HIL_ACTUATOR_CONTROLS are fractions of full scale, [-1, 1]
         n_u, n_r = float(cmd.normalized[0]), float(cmd.normalized[1])
         f = (min(max(n_u, -1.0), 1.0) * self._limit_u, min(max(n_r, -1.0), 1.0) * self._limit_r)
+        if self.actuators is not None:
+            f = self.actuators.output(self.k, f)
         if self._current is None or self._current[0] != self.k:
             self._current = (self.k, self.current_fn(self.k))  # asked once per step, in order
         current = self._current[1]
@@ -161,6 +176,8 @@ class LockstepSimulator:
             out.to_truth.append(TRUTH.message(self.time_usec, [self.k, *self.x, *current, *f]))
         self.x = x_next
         self.k += 1
+        if self.actuators is not None:
+            self.actuators.taken()
         if self.speed == 0.0:
             out.to_autopilot.extend(self._send_state(now_s).to_autopilot)
             return out

@@ -4,9 +4,11 @@ A vehicle file (``wire/vehicles/<name>.toml``) holds the inertia matrix M (rigid
 mass, at the body origin O), the linear damping matrix D, the actuator limits and the start pose
 (the physical ``Vehicle``, what the plant needs), and in ``[control]`` the hand-point distance l
 and scaling factor s_f of the seed paper (``ControlSettings``, the defaults of the autopilot's
-parameters CTRL_HAND_L and CTRL_SF). The structure of M and D is the seed's eq. (3):
-port-starboard symmetric, so surge is decoupled from sway and yaw. A value the autopilot's
-parameter table would refuse is refused here, by the same ranges and the same check.
+parameters CTRL_HAND_L and CTRL_SF), and optionally in ``[thrusters]`` the thrusters' lag, rate
+limit and deadband (``ThrusterSpec``; absent: ideal thrusters). The structure of M and D is the
+seed's eq. (3): port-starboard symmetric, so surge is decoupled from sway and yaw. A value the
+autopilot's parameter table (or the SITL's SIM_* table) would refuse is refused here, by the same
+ranges and the same check.
 
 Frames: body FRD at O, NED inertial, yaw psi from north, clockwise seen from above.
 """
@@ -67,6 +69,36 @@ class ControlSettings:
     s_f: float
 
 
+THRUSTER_TAU_MAX_S = 60.0  # a lag time constant's range, [0, this]: the SIM_THR_TAU_* range
+THRUSTER_RATE_MAX = 1e9  # a rate limit's range per s, [0, this]: the SIM_THR_RATE_* range
+
+
+@dataclass(frozen=True)
+class ThrusterSpec:
+    """The optional ``[thrusters]`` table: each channel's lag time constant, rate limit and
+    deadband (0 = none; absent, every one is 0: ideal thrusters, the seed's). What they mean:
+    `sitl.thrusters`; the SIM_THR_* parameters take them as defaults (`wire.sim_params`)."""
+
+    surge_time_constant_s: float = 0.0
+    yaw_time_constant_s: float = 0.0
+    surge_rate_N_s: float = 0.0
+    yaw_rate_Nm_s: float = 0.0
+    surge_deadband_N: float = 0.0
+    yaw_deadband_Nm: float = 0.0
+
+    def channel(self, index: int) -> tuple[float, float, float]:
+        """(time constant s, rate limit per s, deadband) of channel 0 (surge) or 1 (yaw)."""
+        return tuple(getattr(self, key) for key in THRUSTER_KEYS[index])  # type: ignore[return-value]
+
+
+THRUSTER_KEYS = (("surge_time_constant_s", "surge_rate_N_s", "surge_deadband_N"),
+                 ("yaw_time_constant_s", "yaw_rate_Nm_s", "yaw_deadband_Nm"))
+"""The ``[thrusters]`` keys of each channel: time constant, rate limit, deadband."""
+
+
+IDEAL_THRUSTERS = ThrusterSpec()
+
+
 @dataclass(frozen=True)
 class Vehicle:
     """One vehicle. Mass in kg, kg m, kg m^2; damping in kg/s, kg m/s, kg m^2/s; limits N, N m."""
@@ -88,6 +120,7 @@ class Vehicle:
     start_y_m: float
     start_psi_rad: float
     source: str = "<built in code>"
+    thrusters: ThrusterSpec = IDEAL_THRUSTERS
 
     @property
     def M(self) -> np.ndarray:
@@ -134,6 +167,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
     "start": {"x_m": "start_x_m", "y_m": "start_y_m", "psi_rad": "start_psi_rad"},
 }
 _TOP_LEVEL = {"name", "description"}
+_THRUSTERS = "thrusters"  # the one optional section: absent, ideal thrusters
 # m32 may be written out (tables often list it); M must be symmetric, so it has to equal m23.
 _OPTIONAL: dict[str, set[str]] = {"mass": {"m32"}}
 
@@ -179,7 +213,7 @@ def load_vehicle_file(name_or_path: str | Path) -> VehicleFile:
 
 def vehicle_from_dict(data: dict[str, Any], source: str = "<dict>") -> VehicleFile:
     """Check every key, then build and validate the Vehicle; errors name the source and key."""
-    unknown = sorted(set(data) - set(_SCHEMA) - _TOP_LEVEL)
+    unknown = sorted(set(data) - set(_SCHEMA) - _TOP_LEVEL - {_THRUSTERS})
     if unknown:
         raise VehicleFileError(f"{source}: unknown key(s) {', '.join(unknown)}")
     fields: dict[str, Any] = {}
@@ -222,10 +256,41 @@ def vehicle_from_dict(data: dict[str, Any], source: str = "<dict>") -> VehicleFi
                 f"{source}: [mass] M is not symmetric: m32 = {m32} but m23 = {fields['m23']}"
             )
     control = ControlSettings(**{c.key: fields.pop(c.key) for c in CONTROL_KEYS})
-    vehicle = Vehicle(**fields, source=source)
+    thrusters = _thrusters(data.get(_THRUSTERS), source)
+    vehicle = Vehicle(**fields, source=source, thrusters=thrusters)
     validate_vehicle(vehicle)
     validate_control(control, vehicle)
     return VehicleFile(vehicle, control)
+
+
+def _thrusters(table: Any, source: str) -> ThrusterSpec:
+    """The ``[thrusters]`` table (None: ideal); every key optional, none unknown."""
+    if table is None:
+        return IDEAL_THRUSTERS
+    if not isinstance(table, dict):
+        raise VehicleFileError(f"{source}: [{_THRUSTERS}] must be a table")
+    known = ThrusterSpec.__dataclass_fields__
+    extra = sorted(set(table) - set(known))
+    if extra:
+        raise VehicleFileError(f"{source}: unknown key(s) in [{_THRUSTERS}]: {', '.join(extra)} "
+                               f"(known: {', '.join(known)})")
+    for key, value in table.items():
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not math.isfinite(value):
+            raise VehicleFileError(
+                f"{source}: {_THRUSTERS}.{key} must be a finite number, got {value!r}")
+    return ThrusterSpec(**{key: float(value) for key, value in table.items()})
+
+
+def _check_thrusters(vehicle: Vehicle) -> None:
+    """Each value within the range of the SIM_THR_* parameter it is the default of."""
+    t = vehicle.thrusters
+    for index, limit in enumerate(vehicle.limits.tolist()):
+        for key, value, top in zip(THRUSTER_KEYS[index], t.channel(index),
+                                   (THRUSTER_TAU_MAX_S, THRUSTER_RATE_MAX, limit), strict=True):
+            if not 0.0 <= value <= top:
+                raise VehicleFileError(f"{vehicle.source}: {_THRUSTERS}.{key} = {value:g} "
+                                       f"outside [0, {top:g}]")
 
 
 def validate_vehicle(vehicle: Vehicle) -> None:
@@ -250,6 +315,7 @@ def validate_vehicle(vehicle: Vehicle) -> None:
     ):
         if value <= 0.0:
             raise VehicleFileError(f"{src}: actuators.{key} must be positive, got {value}")
+    _check_thrusters(vehicle)
 
 
 def validate_control(control: ControlSettings, vehicle: Vehicle) -> None:
