@@ -32,10 +32,11 @@ from tests.test_stock_mavproxy import (
     Console,
     free_udp_port,
 )
-from wire.vehicle import load_vehicle_file
+from wire.sim_params import sim_param_specs
+from wire.vehicle import load_vehicle, load_vehicle_file
 
 SPECS = param_specs("qv", load_vehicle_file("ropos"))
-COUNT = len(SPECS)
+COUNT = len(SPECS) + len(sim_param_specs(load_vehicle("ropos")))  # the SITL's SIM_* listed too
 # values a float32 carries exactly, none of them a default (CTRL_KV_X 4, CTRL_KI_Y 0.25,
 # WP_SPEED 0.5, FS_GCS_ENABLE 1)
 SET = {"CTRL_KV_X": 2.5, "CTRL_KI_Y": 0.125, "WP_SPEED": 0.75, "FS_GCS_ENABLE": 2.0}
