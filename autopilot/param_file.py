@@ -14,7 +14,9 @@ NAME VALUE (a third field, ArduPilot's `@READONLY` among them: nothing here is r
 the table does not have (ArduPilot ignores it; a misspelt gain would then silently fly the
 default), a name given twice in one file, a value the table refuses (its range, a whole number,
 its validator: `ParamSpec.checked`), bytes that are not UTF-8. A file with any such line gives
-no value at all: nothing is half-loaded.
+no value at all: nothing is half-loaded. A SIM_* line is skipped: it is the SITL's parameter,
+which the autopilot lists and relays (so MAVProxy's `param save` writes it), set over MAVLink
+only (docs/thrusters.md).
 
 The kept file (`ParamKeeper`) holds the values that differ from the start-up defaults (the
 table's, then the `--defaults` files'), as ArduPilot's storage holds only what was set: a value
@@ -36,6 +38,7 @@ from pathlib import Path
 
 from autopilot.mavlink.params import ParamError, ParamRangeError, ParamSpec
 from wire.shutdown import block_stop_signals_in_this_thread
+from wire.sim_params import is_sim_param
 from wire.text_file import read_text
 
 _SEPARATORS = re.compile(r"[\s,=]+")
@@ -96,6 +99,8 @@ def read_param_file(path: str | Path, specs: Sequence[ParamSpec]) -> dict[str, f
     values: dict[str, float] = {}
     for entry in parse_param_text(text, where):
         spec = by_name.get(entry.name)
+        if spec is None and is_sim_param(entry.name):
+            continue  # the SITL's (listed by the autopilot, so in a `param save`): not ours
         if spec is None:
             hint = (f" (did you mean {entry.name.upper()}?)"
                     if entry.name.upper() in by_name else "")

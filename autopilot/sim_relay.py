@@ -7,11 +7,14 @@ parameters, as ArduPilot's SITL builds list their SIM_* parameters, and relays:
 - a ground station's PARAM_SET of a SIM_* name, once its spec accepts the value, goes on to the
   SITL as a PARAM_SET to component 191; the ground station gets no PARAM_VALUE yet;
 - the SITL's PARAM_VALUE (its confirmation, or its unchanged value after a refusal) updates the
-  mirror and goes to every ground station as the autopilot's PARAM_VALUE (its index and count);
+  mirror and goes to every ground station as the autopilot's PARAM_VALUE (its index and count),
+  when it answers a set or changes a value (the table's values the autopilot asks for at the
+  SITL's start are not broadcast: an unasked PARAM_VALUE of an unchanged value would tell a
+  ground station's parameter download that a list is under way, MAVProxy's among them);
 - the SITL's STATUSTEXT (the change and the step it is in force from, or why it refused) goes to
   every ground station as it came.
-Before the SITL's table has been heard (asked for with PARAM_REQUEST_LIST when the SITL's step
-is learnt) a SIM_* set is refused at once, with a STATUSTEXT saying why.
+Before a SITL has been heard (its step learnt, when its table is asked for with
+PARAM_REQUEST_LIST) a SIM_* set is refused at once, with a STATUSTEXT saying why.
 """
 
 from __future__ import annotations
@@ -32,11 +35,13 @@ class SimParamRelay:
         self.store = ParamStore(sim_param_specs(vehicle))
         self.system_id = system_id
         self._to_sitl = to_sitl
-        self.heard = False  # a PARAM_VALUE of the SITL's table has come
+        self.sitl_known = False  # a SITL has announced its step: a set can reach it
+        self._asked: set[str] = set()  # names forwarded whose answer has not come
 
     def forward(self, name: str, value: float) -> str | None:
-        if not self.heard:
-            return "the SITL's SIM_* parameters not heard yet"
+        if not self.sitl_known:
+            return "no SITL heard yet"
+        self._asked.add(name)
         self._to_sitl(mavlink.MAVLink_param_set_message(
             self.system_id, SITL_COMPONENT_ID,
             encode_char_field(name, PARAM_ID_LEN, field="PARAM_SET.param_id"), value,
@@ -44,14 +49,19 @@ class SimParamRelay:
         return None
 
     def request_list(self) -> MavlinkMessage:
-        """PARAM_REQUEST_LIST to the SITL: its values fill the mirror."""
+        """PARAM_REQUEST_LIST to the SITL, which is now known: its values fill the mirror."""
+        self.sitl_known = True
         return mavlink.MAVLink_param_request_list_message(self.system_id, SITL_COMPONENT_ID)
 
     def from_sitl(self, msg: MavlinkMessage, server: ParamServer) -> list[MavlinkMessage]:
         """The SITL's PARAM_VALUE or STATUSTEXT: what every ground station is to get."""
         if msg.get_type() == "STATUSTEXT":
             return [msg]
-        if msg.get_type() != "PARAM_VALUE":
+        name = decode_char_field(msg.param_id) if msg.get_type() == "PARAM_VALUE" else ""
+        if name not in self.store:
             return []
-        self.heard = True
-        return server.confirmed(decode_char_field(msg.param_id), float(msg.param_value))
+        before = self.store[name]
+        out = server.confirmed(name, float(msg.param_value))
+        asked = name in self._asked
+        self._asked.discard(name)
+        return out if asked or self.store[name] != before else []

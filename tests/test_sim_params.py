@@ -80,9 +80,8 @@ class World:
 def test_the_autopilot_asks_for_the_table_and_lists_it_after_its_own() -> None:
     world = World()
     n_own = len(world.node.params)
-    heard = world.start()
-    assert [m.get_type() for m in heard] == ["PARAM_VALUE"] * N_SIM
-    assert [m.param_index for m in heard] == list(range(n_own, n_own + N_SIM))
+    # the SITL's values fill the mirror; unchanged, they are not broadcast (no list is asked)
+    assert world.start() == []
     listed, _ = world.gcs(mavlink.MAVLink_param_request_list_message(1, 1))
     assert len(listed) == n_own + N_SIM
     assert {m.param_count for m in listed} == {n_own + N_SIM}
@@ -130,18 +129,31 @@ def test_bad_values_are_refused_by_the_autopilot_and_by_the_sitl(name: str, valu
     default = {s.name: s.default for s in sim_param_specs(ROPOS.model)}[name]
     assert unchanged.param_value == default
     # the SITL's own check, for a client that reaches it directly
-    relayed = world.to_sitl([mavlink.MAVLink_param_set_message(
-        1, SITL_COMPONENT_ID, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)])
-    assert joined_statustexts(relayed) == [f"PARAM_SET {name} refused: {why}"]
-    assert [m.param_value for m in relayed if m.get_type() == "PARAM_VALUE"] == [default]
+    (direct,) = through([mavlink.MAVLink_param_set_message(
+        1, SITL_COMPONENT_ID, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)],
+        AUTOPILOT_IDS, SITL_IDS)
+    answer = world.sitl.handle(direct, 0)
+    assert joined_statustexts(answer.replies) == [f"PARAM_SET {name} refused: {why}"]
+    assert [m.param_value for m in answer.replies if m.get_type() == "PARAM_VALUE"] == [default]
+    assert answer.events == []
 
 
-def test_a_set_before_the_sitl_is_heard_is_refused_at_once() -> None:
+def test_a_sitl_started_with_other_values_is_mirrored() -> None:
+    world = World()
+    world.sitl.store.set("SIM_THR_TAU_R", 0.25)  # as a vehicle file's [thrusters] would
+    changed = world.start()
+    assert [(decode_char_field(m.param_id), m.param_value) for m in changed] == [
+        ("SIM_THR_TAU_R", 0.25)]
+    read, _ = world.gcs(mavlink.MAVLink_param_request_read_message(1, 1, b"SIM_THR_TAU_R", -1))
+    assert [m.param_value for m in read] == [0.25]
+
+
+def test_a_set_before_a_sitl_is_heard_is_refused_at_once() -> None:
     world = World()
     at_once, to_sitl = world.gcs(param_set("SIM_THR_EFF_U", 0.5))
     assert to_sitl == []
     assert joined_statustexts(at_once) == [
-        "PARAM_SET SIM_THR_EFF_U refused: the SITL's SIM_* parameters not heard yet"]
+        "PARAM_SET SIM_THR_EFF_U refused: no SITL heard yet"]
     assert [m.param_value for m in at_once if m.get_type() == "PARAM_VALUE"] == [1.0]
 
 

@@ -56,12 +56,8 @@ def test_thrust_efficiency_set_over_mavlink_halves_the_surge_force_and_speed() -
             _, port = start_sitl(spawn, "--truth", f"127.0.0.1:{conn.extra_port('truth')}",
                                  "--current", "0,0")
             start_autopilot(spawn, port, conn.port)
-            conn.wait_vehicle()
-            # the autopilot relays the SITL's table once it has heard it (its PARAM_VALUEs)
-            if "SIM_THR_EFF_U" not in sim_values:
-                conn.wait_for(lambda m: "SIM_THR_EFF_U" in sim_values, 30.0,
-                              "the SITL's SIM_* values relayed")
-            assert sim_values["SIM_THR_EFF_U"] == 1.0
+            conn.wait_vehicle()  # ready: the SITL has spoken, a set reaches it
+            assert conn.read_param("SIM_THR_EFF_U") == 1.0
             conn.set_mode(MANUAL)
             conn.arm(True)
             _drive(conn, lambda: any(r["T_u_N"] > 0 for r in truth.values()), "a surge force")
@@ -74,7 +70,7 @@ def test_thrust_efficiency_set_over_mavlink_halves_the_surge_force_and_speed() -
             def said() -> list[str]:
                 return [t for t in conn.statustexts if t.startswith("SITL: SIM_THR_EFF_U")]
 
-            _drive(conn, lambda: sim_values["SIM_THR_EFF_U"] == 0.5 and bool(said()),
+            _drive(conn, lambda: sim_values.get("SIM_THR_EFF_U") == 0.5 and bool(said()),
                    "the SITL's PARAM_VALUE and text")
             (text,) = said()
             match = re.fullmatch(r"SITL: SIM_THR_EFF_U = 0\.5 from step (\d+)", text)
