@@ -20,6 +20,7 @@ sys.path.insert(0, str(ROOT))
 from groundstation.client import VehicleConnection  # noqa: E402
 from groundstation.missions import mission_from_argument  # noqa: E402
 from groundstation.processes import sitl_and_autopilot  # noqa: E402
+from wire.codec import float32  # noqa: E402
 
 FIGURES = ("settle_time_s", "settle_time_0.2m_s", "final_error_m", "max_abs_tau_u_N",
            "max_abs_tau_r_Nm")
@@ -35,7 +36,7 @@ def fly(vehicle: str, mission: str, controller: str, sets: dict[str, float],
             conn.wait_vehicle()  # ready: the SITL has spoken, a set reaches it
             for name, value in sets.items():
                 got = conn.set_param(name, value)
-                if got != value:
+                if got != float32(value):  # PARAM_VALUE carries a float32
                     raise SystemExit(f"{name} = {value}: the SITL holds {got} "
                                      f"({'; '.join(conn.statustexts[-2:])})")
             return run_mission(conn, mission_from_argument(mission), out,
@@ -43,6 +44,11 @@ def fly(vehicle: str, mission: str, controller: str, sets: dict[str, float],
                                 "controller": controller}, with_truth=True)
     finally:
         conn.close()
+
+
+def _figure(value: object) -> str:
+    """A summary figure; a settle time of None: the error never stayed within the band."""
+    return "never" if value is None else f"{float(value):.4g}"  # type: ignore[arg-type]
 
 
 def main() -> int:
@@ -64,7 +70,7 @@ def main() -> int:
           + ", ".join(f"{k} = {v:g}" for k, v in sets.items()))
     print(f"{'figure':<20} {'clean':>12} {'fault':>12}")
     for key in FIGURES:
-        print(f"{key:<20} {clean[key]:>12.4g} {faulty[key]:>12.4g}")
+        print(f"{key:<20} {_figure(clean[key]):>12} {_figure(faulty[key]):>12}")
     return 0
 
 
