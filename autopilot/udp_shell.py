@@ -86,8 +86,9 @@ class UdpShell:
         self.save_failures = [(TIMESTAMP, "signing timestamp not saved", setup.save_failures)]
         codec = Codec(setup.system_id, COMPONENT_ID, signing=setup.signing)
         # signing link ids: 0 the SITL link, 1, 2, ... the ground-station links in order
+        # connected: a stranger's flood of this socket must never crowd out a SITL state
         self.sitl_link = UdpLink(setup.sitl, codec, on_signing_refused=say_refused,
-                                 on_too_many=warn)
+                                 on_too_many=warn, connected=True)
         self.links = [UdpLink(s, Codec(setup.system_id, COMPONENT_ID, signing=setup.signing,
                                        link_id=i + 1),
                               adopt=lambda m: from_ground_station(m, setup.system_id),

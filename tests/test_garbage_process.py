@@ -248,6 +248,22 @@ def test_garbage_neither_crashes_nor_stalls_nor_hijacks(stack: Stack, target: st
         stranger.close()
 
 
+def test_the_kernel_refuses_a_stranger_on_the_autopilots_sitl_side(stack: Stack) -> None:
+    """The autopilot's SITL-side socket is connected to the SITL, so Linux delivers it nothing
+    else: a stranger's datagram is answered with ICMP port unreachable, which a connected
+    sender sees as ECONNREFUSED on its next call (a socket that took it would stay silent)."""
+    stranger = udp_socket()
+    try:
+        stranger.connect(stack.autopilot_sitl_side)
+        stranger.send(valid_frames(STRANGER_IDS)[0])
+        stranger.settimeout(REPLY_BOUND_S)
+        with pytest.raises(ConnectionRefusedError):
+            stranger.recv(65535)
+    finally:
+        stranger.close()
+    assert stack.autopilot.poll() is None and stack.sitl_proc.poll() is None
+
+
 def named_int(conn: VehicleConnection, name: str, at_least: int | None = None,
               timeout_s: float = 5.0) -> int:
     """The next NAMED_VALUE_INT `name` (1 Hz), or the first that has reached `at_least`."""

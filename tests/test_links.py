@@ -181,6 +181,43 @@ def test_junk_adopts_no_peer_and_a_stranger_cannot_take_a_udpout_link() -> None:
         vehicle.close()
 
 
+@pytest.mark.parametrize("connected", [False, True])
+def test_a_connected_udpout_link_keeps_its_buffer_for_its_peer(connected: bool) -> None:
+    """A stranger's flood larger than the receive buffer, then one frame from the peer: an
+    unconnected udpout link reads the flood (each datagram dropped, counted) and has lost the
+    peer's frame to the full buffer; a connected one (the kernel delivers only the peer's
+    datagrams) reads the peer's frame and nothing else."""
+    buffer_bytes = 64 * 1024
+    peer, stranger = _sender(), _sender()
+    link = UdpLink(LinkSpec("udpout", "127.0.0.1", peer.getsockname()[1]), Codec(1, 1),
+                   recv_buffer_bytes=buffer_bytes, connected=connected)
+    try:
+        frame = _datagram(Codec(254, 190), "peer")
+        # each the size of the peer's frame, together 4 times what the kernel's buffer holds
+        # (doubled, socket(7)) even without the overhead it counts per datagram
+        n_flood = 4 * (2 * buffer_bytes) // len(frame)
+        for _ in range(n_flood):
+            stranger.sendto(bytes(len(frame)), link.address)  # loopback: queued or dropped
+        peer.sendto(frame, link.address)
+        got: list = []
+        while select.select([link.sock], [], [], 0.0)[0]:
+            got += link.receive()
+        texts = [_text(m) for m in got]
+        if connected:
+            assert texts == ["peer"] and link.dropped_datagrams == 0
+        else:
+            assert texts == [] and 0 < link.dropped_datagrams < n_flood
+    finally:
+        link.close()
+        for s in (peer, stranger):
+            s.close()
+
+
+def test_only_a_udpout_link_can_be_connected() -> None:
+    with pytest.raises(LinkError, match="only a udpout link"):
+        UdpLink(LinkSpec("udpin", "127.0.0.1", 0), Codec(1, 1), connected=True)
+
+
 def test_queued_frames_share_datagrams_in_order_and_wait_no_longer_than_the_delay() -> None:
     """queue(): several frames to a datagram (at most BATCH_BYTES), sent in order, before
     anything sent directly to the same peer, and by flush() once BATCH_DELAY_S has passed."""

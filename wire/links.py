@@ -1,8 +1,10 @@
 """UDP links in MAVProxy's URL spelling, the thin I/O shell around the sans-IO protocol code.
 
 `udpout:HOST:PORT` sends to a listening peer and keeps it: datagrams from anyone else are dropped
-(and counted). `udpin:HOST:PORT` listens and answers its peer: the last sender of a valid frame
-(junk adopts no one), or, given `peer_hold_s`, the one it has until that peer has been silent so
+(and counted), or, with `connected`, refused by the kernel before they take any room in the
+socket's buffer (the autopilot's SITL link: a stranger's flood must never crowd out a state).
+`udpin:HOST:PORT` listens and answers its peer: the last sender of a valid frame (junk adopts no
+one), or, given `peer_hold_s`, the one it has until that peer has been silent so
 long (the SITL serves one autopilot at a time this way). Each datagram is parsed on its own.
 Each link owns its socket and its MAVLink codec; all three processes use it.
 
@@ -136,6 +138,10 @@ class UdpLink:
     signed, replayed) of frame that was refused, or ignored unsigned (a HEARTBEAT) from a
     sender that is not its peer. Once either table of senders said has had to forget one
     (SENDERS_SAID_MAX), new ones are no longer named: `on_too_many` is told so, once.
+
+    A `connected` udpout link connect()s its socket to the peer: Linux then delivers it only
+    the peer's datagrams, so a stranger's are neither queued nor counted, and a peer that is
+    not (yet) listening costs one failed receive (ECONNREFUSED), taken like any other.
     """
 
     def __init__(
@@ -151,7 +157,10 @@ class UdpLink:
         recv_buffer_bytes: int = RECV_BUFFER_BYTES,
         on_signing_refused: Callable[[Address, Verdict], None] | None = None,
         on_too_many: Callable[[str], None] | None = None,
+        connected: bool = False,
     ) -> None:
+        if connected and spec.mode != "udpout":
+            raise LinkError(f"link {spec.url}: only a udpout link can be connected to its peer")
         self.spec = spec
         self.codec = codec
         self.peer_hold_s = peer_hold_s
@@ -179,6 +188,8 @@ class UdpLink:
             local = host if host.startswith("127.") else "0.0.0.0"
             self.sock = open_udp_socket((local, 0), recv_buffer_bytes)
             self.peer = (host, spec.port)
+            if connected:
+                self.sock.connect(self.peer)
 
     @property
     def address(self) -> Address:
