@@ -5,8 +5,9 @@ candidates, the worst runs) above north-up maps of the worst runs' hand point (d
 realised blue; rerun on the batch path with logs); on the right, per numeric swept axis, bar
 charts of the worst settle time, the share of runs that settle, the worst saturation fraction and
 the peak surge effort (max |tau_u| over the limit), each over that axis' values (binned when there
-are many), taken over all the other axes. The map colours are those of the run recordings
-(wire.recording.signal_table).
+are many), taken over all the other axes; above them, with two numeric grid axes, heat maps of the
+worst settle time over both, one per controller side by side (studies.sweep_heatmap). The map
+colours are those of the run recordings (wire.recording.signal_table).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import rerun.blueprint as rrb
 
 from studies.batch import simulate_batch
 from studies.scenarios import Scenario
+from studies.sweep_heatmap import HeatMap, heat_maps, heatmap_columns, log_heat_map, scale_s
 from studies.sweep_spec import SweepSpec, axis_column
 from wire.recording.signal_table import BLUE, GREEN, ORANGE, RED
 
@@ -134,9 +136,18 @@ def write_recording(spec: SweepSpec, table: pa.Table, scenarios: Sequence[Scenar
     keys = ["vehicle", "controller", "trajectory", *(axis_column(a.name) for a in spec.axes)]
     keys = list(dict.fromkeys(keys))
     worst = worst_indices(table, spec.worst_runs)
-    rec = rr.RecordingStream("uuv_qv_sitl_sweep", recording_id=str(uuid.uuid4()))
-    rec.set_sinks(rr.FileSink(str(path)))
     axes = _numeric_axes(spec, table)
+    maps = _heat_maps(spec, table, axes)
+    lo_s, hi_s = scale_s(maps)
+    tracks = _worst_tracks(table, scenarios, worst)
+    extents = [np.vstack((desired, hand[np.all(np.isfinite(hand) & (np.abs(hand) < 1e5),
+                                               axis=1)])) for desired, hand in tracks]
+    rec = rr.RecordingStream("uuv_qv_sitl_sweep", recording_id=str(uuid.uuid4()))
+    # sinks first, then the blueprint, then the data: a viewer opening the file takes the
+    # blueprint it finds before the data as the recording's layout
+    rec.set_sinks(rr.FileSink(str(path)))
+    rec.send_blueprint(_blueprint(axes, extents, maps, (lo_s, hi_s)), make_active=True,
+                       make_default=True)
     rec.send_recording_name(f"sweep {spec.name}")
     rec.log("summary", rr.TextDocument(_summary_text(spec, table, ranking, worst, keys),
                                        media_type=rr.MediaType.MARKDOWN), static=True)
@@ -146,30 +157,40 @@ def write_recording(spec: SweepSpec, table: pa.Table, scenarios: Sequence[Scenar
                                                strict=True):
             rec.log(f"axes/{col}/{name}", rr.BarChart(y, abscissa=x, widths=w, color=color),
                     static=True)
-    extents = []
-    if worst:
-        runs = simulate_batch([scenarios[i] for i in worst], log=True).logs
-        assert runs is not None
-        rows = table.to_pylist()
-        for n, i in enumerate(worst):
-            steps = int(rows[i]["steps"])
-            hand = runs.xi[n, :steps, 0:2]
-            desired = runs.ref_p[n, :steps]
-            finite = hand[np.all(np.isfinite(hand), axis=1)]
-            extents.append(np.vstack((desired, finite[np.all(np.abs(finite) < 1e5, axis=1)])))
-            # view coordinates: x = east to the right, y = -north (north up)
-            rec.log(f"worst/{n}/desired", rr.LineStrips2D([np.c_[desired[:, 1], -desired[:, 0]]],
-                                                          colors=[RED], radii=[-1.5]),
-                    static=True)
-            rec.log(f"worst/{n}/realised", rr.LineStrips2D([np.c_[hand[:, 1], -hand[:, 0]]],
-                                                           colors=[BLUE], radii=[-1.5]),
-                    static=True)
-            rec.log(f"worst/{n}/start", rr.Points2D([[hand[0, 1], -hand[0, 0]]], colors=[BLUE],
-                                                    radii=[-5.0]), static=True)
-    rec.send_blueprint(_blueprint(axes, extents), make_active=True, make_default=True)
+    for n, hm in enumerate(maps):
+        log_heat_map(rec, f"heatmap/{n}", hm, lo_s, hi_s)
+    for n, (desired, hand) in enumerate(tracks):
+        # view coordinates: x = east to the right, y = -north (north up)
+        rec.log(f"worst/{n}/desired", rr.LineStrips2D([np.c_[desired[:, 1], -desired[:, 0]]],
+                                                      colors=[RED], radii=[-1.5]), static=True)
+        rec.log(f"worst/{n}/realised", rr.LineStrips2D([np.c_[hand[:, 1], -hand[:, 0]]],
+                                                       colors=[BLUE], radii=[-1.5]), static=True)
+        rec.log(f"worst/{n}/start", rr.Points2D([[hand[0, 1], -hand[0, 0]]], colors=[BLUE],
+                                                radii=[-5.0]), static=True)
     rec.flush()
     rec.disconnect()
     return path
+
+
+def _worst_tracks(table: pa.Table, scenarios: Sequence[Scenario],
+                  worst: Sequence[int]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The worst runs flown again on the batch path with logs: (desired, realised) hand point
+    [n, 2] (north, east) each."""
+    if not worst:
+        return []
+    runs = simulate_batch([scenarios[i] for i in worst], log=True).logs
+    assert runs is not None
+    rows = table.to_pylist()
+    return [(runs.ref_p[n, :int(rows[i]["steps"])], runs.xi[n, :int(rows[i]["steps"]), 0:2])
+            for n, i in enumerate(worst)]
+
+
+def _heat_maps(spec: SweepSpec, table: pa.Table, numeric: Sequence[str]) -> list[HeatMap]:
+    """Over the spec's [report] heatmap axes, else the first two numeric grid axes (none if a
+    Monte Carlo axis is among them: its values do not fall on a grid)."""
+    columns = heatmap_columns(spec.heatmap, [c for c in numeric if c in
+                                             {axis_column(a.name) for a in spec.grid_axes}])
+    return [] if columns is None else heat_maps(table, *columns)
 
 
 def _bounds(points_ne: np.ndarray) -> rrb.VisualBounds2D:
@@ -181,7 +202,8 @@ def _bounds(points_ne: np.ndarray) -> rrb.VisualBounds2D:
                               y_range=(-n1 - margin, -n0 + margin))
 
 
-def _blueprint(axes: Sequence[str], extents: Sequence[np.ndarray]) -> rrb.Blueprint:
+def _blueprint(axes: Sequence[str], extents: Sequence[np.ndarray], heat: Sequence[HeatMap],
+               scale: tuple[float, float]) -> rrb.Blueprint:
     maps = [rrb.Spatial2DView(name=f"worst run {n + 1}: hand point, desired (red), realised "
                                    "(blue), north up [m]", origin=f"worst/{n}",
                               background=(255, 255, 255), visual_bounds=_bounds(pts))
@@ -193,8 +215,16 @@ def _blueprint(axes: Sequence[str], extents: Sequence[np.ndarray]) -> rrb.Bluepr
     charts = [rrb.BarChartView(name=f"{title} over {col}", origin=f"axes/{col}/{name}",
                                plot_legend=rrb.PlotLegend(visible=False))
               for col in axes for name, title, _ in CHARTS]
-    right = rrb.Grid(*charts, grid_columns=2) if charts else rrb.TextDocumentView(
-        name="no numeric axis swept", origin="summary")
+    right: rrb.Container | rrb.View = rrb.Grid(*charts, grid_columns=2) if charts else \
+        rrb.TextDocumentView(name="no numeric axis swept", origin="summary")
+    if heat:
+        views = [rrb.Spatial2DView(
+            name=f"{hm.title}, {scale[0]:.0f} (dark) to {scale[1]:.0f} (yellow); grey: % "
+                 "settled", origin=f"heatmap/{n}", background=(255, 255, 255),
+            visual_bounds=rrb.VisualBounds2D(
+                x_range=(-1.6, hm.x_values.size + 0.4), y_range=(-0.9, hm.y_values.size + 1.2)))
+            for n, hm in enumerate(heat)]
+        right = rrb.Vertical(rrb.Horizontal(*views), right, row_shares=[2, 3])
     layout = rrb.Horizontal(rrb.Vertical(*left, row_shares=[1, 1][:len(left)]), right,
                             column_shares=[2, 3])
     return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"),

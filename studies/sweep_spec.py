@@ -7,8 +7,11 @@
                                   parameter = {uniform = [lo, hi]} | {log_uniform = [lo, hi]} |
                                   {normal = [mean, sd]} | {choice = [v1, v2, ...]}: drawn per
                                   Monte Carlo sample (needs [sweep] samples), crossed with the grid
-    [report]                      across = [parameters]: a candidate is one setting of the other
-                                  axes, judged by its worst case over these; max_saturation_fraction
+    [report]                      across = [parameters]: a candidate is one setting of the
+                                  other axes, judged by its worst case over these;
+                                  max_saturation_fraction;
+                                  heatmap = [x, y]: the two numeric grid axes of the results
+                                  view's heat maps (default: the first two numeric swept axes)
 
 The parameters (`PARAMS`) and their defaults are below; an unknown section, key or parameter, a
 value of the wrong type or out of range is an error naming the file and the key. Scenario k of a
@@ -24,7 +27,7 @@ import itertools
 import json
 import math
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -32,14 +35,12 @@ from typing import Any
 
 import numpy as np
 
-from analysis.trajectories import PAPER_TRAJECTORIES
 from autopilot.laws import law_named
 from autopilot.laws.settings import Gains
 from sitl.current import GaussMarkovParams
-from studies.missions import file_problem, mission_file
-from studies.scenarios import MODELS, Scenario, param_values, vehicle_file
-from wire.errors import VehicleFileError
-from wire.modes import LAW_NAMES
+from studies.missions import mission_file
+from studies.scenarios import Scenario, param_values, vehicle_file
+from studies.sweep_params import GAIN_KEYS, MISSION_KEYS, PARAMS
 from wire.text_file import read_text
 
 
@@ -47,76 +48,11 @@ class SweepSpecError(ValueError):
     """A sweep specification that cannot be run; the message names the file and the key."""
 
 
-@dataclass(frozen=True)
-class Param:
-    kind: type  # str, float or bool
-    default: object
-    check: Callable[[Any], str | None] | None = None
-    unit: str = ""
-    description: str = ""
-
-
-def _positive(v: float) -> str | None:
-    return None if v > 0.0 else "must be > 0"
-
-
-def _non_negative(v: float) -> str | None:
-    return None if v >= 0.0 else "must be >= 0"
-
-
-def _one_of(options: tuple[str, ...]) -> Callable[[str], str | None]:
-    def check(v: str) -> str | None:
-        return None if v in options else f"must be one of {', '.join(options)}"
-    return check
-
-
 _mission = lru_cache(maxsize=64)(mission_file)  # each file read once, however many scenarios
-
-
-def _vehicle_ok(v: str) -> str | None:
-    try:
-        vehicle_file(v)
-    except (VehicleFileError, OSError) as exc:
-        return str(exc)
-    return None
-
-
-MISSION_KEYS = ("mission", "wp_speed_m_s")
-GAIN_KEYS = ("kv", "kp", "ki", "kv_x", "kp_x", "ki_x", "kv_y", "kp_y", "ki_y")
-PARAMS: dict[str, Param] = {
-    "vehicle": Param(str, "ropos", _vehicle_ok, "", "bundled vehicle name or vehicle file"),
-    "controller": Param(str, "qv", _one_of(LAW_NAMES), "", "tracking law"),
-    "trajectory": Param(str, "sine", _one_of(tuple(PAPER_TRAJECTORIES)), "",
-                        "the seed's trajectory"),
-    "mission": Param(str, None, file_problem, "",
-                     "a QGC WPL or .plan file flown instead of the trajectory"),
-    "wp_speed_m_s": Param(float, None, _positive, "m/s",
-                          "WP_SPEED: a mission's speed until its first DO_CHANGE_SPEED"),
-    "speed_scale": Param(float, 1.0, _positive, "", "reference run s times faster: p_d(s t)"),
-    **{k: Param(float, None, _positive, "", "gain (default: the law's paper gain); kv, kp, ki "
-                "set both axes, kv_x ... ki_y one") for k in GAIN_KEYS},
-    "gain_scale": Param(float, 1.0, _positive, "", "k_v, k_p, k_I all times c"),
-    "bandwidth_scale": Param(float, 1.0, _positive, "",
-                             "k_v w, k_p w^2, k_I w^3: the closed-loop poles times w"),
-    "hand_point_l_m": Param(float, None, _positive, "m", "hand point l (default: the file's)"),
-    "current_speed_m_s": Param(float, 0.0, _non_negative, "m/s", "mean current speed"),
-    "current_direction_deg": Param(float, 0.0, None, "deg",
-                                   "direction the current flows towards, from north clockwise"),
-    "gm_sigma_m_s": Param(float, 0.0, _non_negative, "m/s",
-                          "Gauss-Markov standard deviation per NED axis (0: none)"),
-    "gm_tau_s": Param(float, 60.0, _positive, "s", "Gauss-Markov time constant"),
-    "start_dx_m": Param(float, 0.0, None, "m", "start north of the vehicle file's start"),
-    "start_dy_m": Param(float, 0.0, None, "m", "start east of the vehicle file's start"),
-    "start_dpsi_rad": Param(float, 0.0, None, "rad", "start yaw plus the file's"),
-    "model": Param(str, "plant", _one_of(MODELS), "",
-                   "the controller's model: the plant's, or diagonal (m23 dropped)"),
-    "eq42_factor": Param(bool, True, None, "", "QV: eq. (42)'s (l + Y23) factor on k_vy"),
-    "anti_windup": Param(bool, True, None, "", "conditional integration while saturated"),
-}
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal", "choice")
 SECTIONS = {"sweep", "fixed", "axes", "report"}
 SWEEP_KEYS = {"name", "description", "samples", "seed", "chunk_size", "worst_runs"}
-REPORT_KEYS = {"across", "max_saturation_fraction"}
+REPORT_KEYS = {"across", "max_saturation_fraction", "heatmap"}
 
 
 @dataclass(frozen=True)
@@ -141,6 +77,7 @@ class SweepSpec:
     across: tuple[str, ...]
     max_saturation_fraction: float
     sha256: str
+    heatmap: tuple[str, ...] = ()  # () or the two axes of the heat maps, x then y
 
     @property
     def grid_axes(self) -> tuple[Axis, ...]:
@@ -290,11 +227,12 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec
             not 0.0 <= max_sat <= 1.0:
         raise SweepSpecError(f"{source}: report.max_saturation_fraction must be in [0, 1], "
                              f"got {max_sat!r}")
+    heatmap = _heatmap(source, report.get("heatmap", []), axes_raw)
     canonical = json.dumps({"fixed": fixed_raw, "axes": axes_raw, "samples": samples,
                             "seed": seed, "chunk_size": chunk_size}, sort_keys=True)
     spec = SweepSpec(source, sweep["name"], description, fixed, axes, samples, seed, chunk_size,
                      worst_runs, tuple(across), float(max_sat),
-                     hashlib.sha256(canonical.encode()).hexdigest())
+                     hashlib.sha256(canonical.encode()).hexdigest(), heatmap)
     if len(spec) > 10_000_000:
         raise SweepSpecError(f"{source}: {len(spec)} scenarios: more than 10 million")
     return spec
@@ -381,6 +319,20 @@ def resolve(spec: SweepSpec, index: int, given: Mapping[str, object]) -> tuple[S
     row["limit_u_N"] = file.model.max_surge_force_N
     row["limit_r_Nm"] = file.model.max_yaw_moment_Nm
     return sc, row
+
+
+def _heatmap(source: str, raw: object, axes_raw: Mapping[str, Any]) -> tuple[str, ...]:
+    """report.heatmap: two different swept parameters whose values are numbers on a grid."""
+    if raw == []:
+        return ()
+    grid = [k for k, v in axes_raw.items()
+            if isinstance(v, list) and v and all(isinstance(x, int | float)
+                                                 and not isinstance(x, bool) for x in v)]
+    if not (isinstance(raw, list) and len(raw) == 2 and raw[0] != raw[1]
+            and all(a in grid for a in raw)):
+        raise SweepSpecError(f"{source}: report.heatmap must name two different numeric grid "
+                             f"axes (here: {', '.join(grid) or 'none'}), got {raw!r}")
+    return tuple(axis_column(a) for a in raw)
 
 
 def axis_column(name: str) -> str:
