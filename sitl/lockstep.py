@@ -76,7 +76,8 @@ class Actuators(Protocol):
 
 StepFn = Callable[..., Sequence[float]]
 """step_fn(k, x, f, current) -> the next state: x a sequence of 6 floats (an array or a tuple,
-whichever the function returns), f the clipped (T_u, T_r), current (V_x, V_y)."""
+whichever the function returns), f the (T_u, T_r) applied: the clipped command, through the
+actuators when there are any, current (V_x, V_y)."""
 
 
 class LockstepSimulator:
