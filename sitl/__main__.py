@@ -24,6 +24,7 @@ import numpy as np
 from sitl.current import CurrentField, GaussMarkovParams
 from sitl.lockstep import AutopilotWatch, LockstepSimulator, Outgoing
 from sitl.plant import Plant, initial_state
+from sitl.sensors import SensorSuite
 from wire.cli import (
     floats,
     host_port,
@@ -39,6 +40,7 @@ from wire.faults import ENCODE, MESSAGE, RECEIVE, TIMESTAMP, FaultLog
 from wire.links import Address, LinkSpec, UdpLink, spin_for
 from wire.messages import dt_to_usec
 from wire.records import fault_counter_messages, rx_counter_messages
+from wire.sensor_profile import load_sensor_profile
 from wire.shutdown import StopFlag, stop_requested_flag
 from wire.signing import Signing, refusal_message
 from wire.spin_window import SpinWindow
@@ -76,7 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gm-sigma", type=float, default=0.0,
                    help="Gauss-Markov current: stationary std in m/s per axis (0 = constant)")
     p.add_argument("--gm-tau", type=float, default=60.0, help="Gauss-Markov time constant in s")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Gauss-Markov current")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the Gauss-Markov current and of the sensors' noise")
+    p.add_argument("--sensors", default=None, metavar="PROFILE",
+                   help="simulated sensors: a bundled profile name or a .toml file "
+                        "(docs/sensors.md); without it the autopilot gets the exact state")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--signing-key-file", default=None, metavar="PATH",
                    help="MAVLink 2 signing with the key in PATH (64 hex characters, mode 600; "
@@ -106,6 +112,8 @@ def _setup(args: argparse.Namespace) -> _Setup:
     field = CurrentField(args.current, gm, seed=args.seed)
     plant = Plant.from_vehicle(vehicle, args.integrator)
     dt_s = dt_us * 1e-6
+    sensors = (None if args.sensors is None
+               else SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed))
 
     def current_at(k: int) -> np.ndarray:
         # the simulator asks once per step, in step order (a step is never recomputed)
@@ -120,7 +128,7 @@ def _setup(args: argparse.Namespace) -> _Setup:
         initial_state(vehicle, args.start), dt_us,
         lambda k, x, f, v: plant.step_floats(k * dt_s, tuple(x), f[0], f[1], float(v[0]),
                                              float(v[1]), dt_s), current_at,
-        vehicle.limits, speed=args.speed, publish_truth=bool(args.truth),
+        vehicle.limits, speed=args.speed, publish_truth=bool(args.truth), sensors=sensors,
     )
     return _Setup(vehicle, sim, dt_s, signing, save_failures)
 
@@ -299,6 +307,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim = setup.sim
     _say(f"{setup.vehicle.name} listening on {host}:{port}, dt {setup.dt_s} s, "
          f"speed {args.speed}")
+    if sim.sensors is not None:
+        _say(sim.sensors.describe())
     try:
         shell.run(stop, args.max_steps)
     finally:

@@ -10,6 +10,8 @@ whose result is not finite, or beyond float32's range (ODOMETRY's fields), or wh
 raised an arithmetic error, is not taken: the state stays, SIM_FAULT says which step failed, and
 the same state goes out again (never NaN, never a state that cannot be sent). A command that
 cannot be decoded is dropped, counted (`LockstepStats.ignored_commands`), and said once.
+With a sensor suite (`sitl.sensors`, `--sensors`), step k goes out as what the sensors deliver
+at step k, closed by a HIL_SENSOR tick stamped k dt, instead of the exact state's ODOMETRY.
 Time is passed in (wall-clock seconds); nothing here reads a clock or touches a socket.
 """
 
@@ -22,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl.latency_histogram import LatencyHistogram
+from sitl.sensors import SensorSuite
 from wire.codec import FLOAT32_MAX, MavlinkMessage
 from wire.errors import MessageError
 from wire.messages import (
@@ -84,6 +87,7 @@ class LockstepSimulator:
         resend_after_s: float = 0.05,
         paused_interval_s: float = 0.05,
         publish_truth: bool = True,
+        sensors: SensorSuite | None = None,
     ) -> None:
         if not 0 <= speed <= FLOAT32_MAX:  # NaN's pacing deadline would never come
             raise ValueError(f"speed must be >= 0 (0 = as fast as possible) and within "
@@ -107,6 +111,10 @@ class LockstepSimulator:
         self._next_send_s: float | None = None  # a send scheduled by pacing or pause
         self._pace_origin: tuple[float, int] | None = None
         self._current: tuple[int, np.ndarray] | None = None  # step k's current, once asked
+        # with sensors, step k's messages (samples and the HIL_SENSOR tick) instead of the exact
+        # state, measured once when first sent and resent as they were
+        self.sensors = sensors
+        self._sensed: tuple[int, list[MavlinkMessage]] | None = None
 
     @property
     def time_usec(self) -> int:
@@ -145,9 +153,7 @@ class LockstepSimulator:
         # the one clip of the command: HIL_ACTUATOR_CONTROLS are fractions of full scale, [-1, 1]
         n_u, n_r = float(cmd.normalized[0]), float(cmd.normalized[1])
         f = (min(max(n_u, -1.0), 1.0) * self._limit_u, min(max(n_r, -1.0), 1.0) * self._limit_r)
-        if self._current is None or self._current[0] != self.k:
-            self._current = (self.k, self.current_fn(self.k))  # asked once per step, in order
-        current = self._current[1]
+        current = self._step_current()
         try:
             x_next = self.step_fn(self.k, self.x, f, current)
         except (ArithmeticError, ValueError):  # an overflow or a domain error in the plant
@@ -192,14 +198,30 @@ class LockstepSimulator:
             return None
         return self._last_sent_s + self.resend_after_s
 
+    def _step_current(self) -> np.ndarray:
+        if self._current is None or self._current[0] != self.k:
+            self._current = (self.k, self.current_fn(self.k))  # asked once per step, in order
+        return self._current[1]
+
+    def _state_messages(self) -> list[MavlinkMessage]:
+        """Step k as the autopilot learns it: the exact state (ODOMETRY), or with sensors what
+        they deliver at step k, closed by its HIL_SENSOR tick (`sitl.sensors`)."""
+        if self.sensors is None:
+            return [odometry_message(self.time_usec, self.x)]
+        if self._sensed is None or self._sensed[0] != self.k:
+            current = self._step_current()
+            self._sensed = (self.k, self.sensors.messages(
+                self.k, tuple(map(float, self.x)), (float(current[0]), float(current[1]))))
+        return self._sensed[1]
+
     def _send_state(self, now_s: float, announce: bool = False) -> Outgoing:
         self._last_sent_s = now_s
         self._next_send_s = None
-        state = odometry_message(self.time_usec, self.x)
+        state = self._state_messages()
         if not announce:
-            return Outgoing(to_autopilot=[state])
+            return Outgoing(to_autopilot=list(state))
         return Outgoing(to_autopilot=[dt_message(self.dt_us), speed_message(self.speed),
-                                      *full_scale_messages(self.limits), state])
+                                      *full_scale_messages(self.limits), *state])
 
 
 def sendable(x: Sequence[float]) -> bool:

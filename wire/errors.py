@@ -10,6 +10,7 @@ key, message, field or parameter that was wrong.
     +-- SigningError(ValueError)          a signing key or timestamp file that cannot be used
     +-- MessageError(ValueError)          a plant/autopilot message not of the promised form
     +-- VehicleFileError(ValueError)      a vehicle file is missing, unreadable or wrong
+    +-- SensorProfileError(ValueError)    a sensor profile is missing, unreadable or wrong
     +-- MissionItemError                  one MissionItem field is invalid (carries the result)
     +-- MissionRejected(ValueError)       the planner refuses a mission (carries the result)
     +-- (autopilot.mavlink)               CommandRejected, MissionError, ParamError ...
@@ -42,6 +43,10 @@ class MessageError(WireError, ValueError):
 
 class VehicleFileError(WireError, ValueError):
     """A vehicle file is missing, unreadable, or has a wrong, missing or unknown key."""
+
+
+class SensorProfileError(WireError, ValueError):
+    """A sensor profile is missing, unreadable, or has a wrong, missing or unknown key."""
 
 
 class MissionItemError(WireError):
