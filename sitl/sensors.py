@@ -256,6 +256,8 @@ class SensorSuite:
 def _take(flight: list, k: int) -> tuple:
     """The samples in flight due at step k or before (in the order measured), removed from the
     list (a latency shortened at runtime may make a later one due first: none waits for another)."""
+    if not flight:
+        return ()
     due = tuple(sample for step, sample in flight if step <= k)
     if due:
         flight[:] = [(step, sample) for step, sample in flight if step > k]

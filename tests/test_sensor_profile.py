@@ -16,6 +16,7 @@ from wire.sensor_profile import (
     bundled_profile_names,
     load_sensor_profile,
     profile_from_dict,
+    with_value,
 )
 
 GOOD = tomllib.loads((PROFILE_DIR / "ropos-usbl.toml").read_text())
@@ -95,3 +96,20 @@ def test_files_that_cannot_be_profiles(tmp_path: Path) -> None:
         load_sensor_profile(bad)
     with pytest.raises(SensorProfileError, match="cannot read sensor profile"):
         load_sensor_profile(tmp_path / "missing.toml")
+
+
+def test_one_knob_changed_by_its_name_in_the_file() -> None:
+    rov = load_sensor_profile("ropos-usbl")
+    assert with_value(rov, "noise_scale", 3.0).noise_scale == 3.0
+    assert with_value(rov, "dvl.failed", True).dvl.failed
+    assert with_value(rov, "fix.outages_s", [[10.0, 20.0]]).fix.outages_s == ((10.0, 20.0),)
+    assert with_value(rov, "ahrs.gyro_bias_rad_s", 0.01).ahrs.gyro_bias_rad_s == 0.01
+    assert rov.dvl.failed is False  # the old profile is left as it was
+    with pytest.raises(SensorProfileError, match=r"fix\.sigma_m = -2 outside"):
+        with_value(rov, "fix.sigma_m", -2.0)
+    with pytest.raises(SensorProfileError, match="no key 'sigma' in"):
+        with_value(rov, "fix.sigma", 2.0)
+    with pytest.raises(SensorProfileError, match=r"'gps\.failed' is no profile knob"):
+        with_value(rov, "gps.failed", True)
+    with pytest.raises(SensorProfileError, match=r"has no \[dvl\]"):
+        with_value(replace(rov, dvl=None), "dvl.failed", True)

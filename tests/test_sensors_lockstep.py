@@ -21,6 +21,7 @@ from tests.process_helpers import spawned, start_sitl
 from wire.codec import Codec, mavlink
 from wire.messages import actuator_message, decode_actuator
 from wire.sensor_messages import decode_sensor_tick, is_dvl_odometry
+from wire.sensor_profile import with_value
 
 DT_US = 30_000
 SITL_IDS = (1, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
@@ -139,3 +140,22 @@ def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
     sock.close()
     assert sitl.poll() == 0, "the SITL did not stop after --max-steps"
     return ticks, heading_steps, dvl_times, fix_times
+
+
+def test_a_sensor_failed_while_running_goes_silent_from_the_next_step() -> None:
+    sim = _setup(build_parser().parse_args(["--speed", "0", "--sensors", "ropos-usbl"])).sim
+    out = sim.start(0.0)
+    dvl_before = dvl_after = 0
+    for k in range(600):
+        dvl = sum(is_dvl_odometry(m) for m in out.to_autopilot)
+        if k <= 300:
+            dvl_before += dvl
+        else:
+            dvl_after += dvl
+        if k == 300:  # what a SITL fault parameter does: a new profile, one knob changed
+            sim.sensors.set_profile(with_value(sim.sensors.profile, "dvl.failed", True))
+        out = sim.on_command(decode_actuator(actuator_message(
+            sim.time_usec, np.array([0.2, 0.0]), True)), 0.0)
+    # 46 measured at steps 0 .. 300 (floor(300 dt 5 Hz) + 1); 2 % lost: fewer than 30 kept has
+    # a binomial probability under 1e-20
+    assert dvl_before >= 30 and dvl_after == 0

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import MISSING, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -231,3 +231,23 @@ def _section(cls: type[AhrsProfile] | type[DvlProfile] | type[FixProfile],
             raise SensorProfileError(f"{name}.outages_s must be a list of [start_s, end_s]")
         values["outages_s"] = tuple(tuple(o) if isinstance(o, list) else o for o in outages)
     return cls(**values)
+
+
+def with_value(profile: SensorProfile, key: str, value: object) -> SensorProfile:
+    """`profile` with one knob changed, named as in the file: ``noise_scale`` or
+    ``section.key`` (``fix.failed``, ``ahrs.gyro_bias_rad_s``, ``fix.outages_s``). Checked as a
+    file is; what a SITL fault parameter maps to (docs/sensors.md, "Faults while it runs")."""
+    if key == "noise_scale":
+        return replace(profile, noise_scale=value)
+    section, _, field = key.partition(".")
+    if section not in _SECTIONS or not field:
+        raise SensorProfileError(f"{key!r} is no profile knob: noise_scale or one of "
+                                 f"{', '.join(_SECTIONS)} then .key")
+    table = getattr(profile, section)
+    if table is None:
+        raise SensorProfileError(f"{key}: profile {profile.name!r} has no [{section}]")
+    if field not in {f.name for f in fields(table)}:
+        raise SensorProfileError(f"{key}: no key {field!r} in [{section}]")
+    if field == "outages_s" and isinstance(value, list):
+        value = tuple(tuple(o) if isinstance(o, list) else o for o in value)
+    return replace(profile, **{section: replace(table, **{field: value})})
