@@ -24,7 +24,6 @@ import numpy as np
 from sitl.current import CurrentField, GaussMarkovParams
 from sitl.lockstep import AutopilotWatch, LockstepSimulator, Outgoing
 from sitl.plant import Plant, initial_state
-from sitl.sensors import SensorSuite
 from wire.cli import (
     floats,
     host_port,
@@ -40,7 +39,6 @@ from wire.faults import ENCODE, MESSAGE, RECEIVE, TIMESTAMP, FaultLog
 from wire.links import Address, LinkSpec, UdpLink, spin_for
 from wire.messages import dt_to_usec
 from wire.records import fault_counter_messages, rx_counter_messages
-from wire.sensor_profile import load_sensor_profile
 from wire.shutdown import StopFlag, stop_requested_flag
 from wire.signing import Signing, refusal_message
 from wire.spin_window import SpinWindow
@@ -112,8 +110,11 @@ def _setup(args: argparse.Namespace) -> _Setup:
     field = CurrentField(args.current, gm, seed=args.seed)
     plant = Plant.from_vehicle(vehicle, args.integrator)
     dt_s = dt_us * 1e-6
-    sensors = (None if args.sensors is None
-               else SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed))
+    sensors = None
+    if args.sensors is not None:  # imported only then: without them the SITL is as it was
+        from sitl.sensors import SensorSuite
+        from wire.sensor_profile import load_sensor_profile
+        sensors = SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed)
 
     def current_at(k: int) -> np.ndarray:
         # the simulator asks once per step, in step order (a step is never recomputed)

@@ -20,11 +20,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sitl.latency_histogram import LatencyHistogram
-from sitl.sensors import SensorSuite
 from wire.codec import FLOAT32_MAX, MavlinkMessage
 from wire.errors import MessageError
 from wire.messages import (
@@ -37,6 +37,9 @@ from wire.messages import (
     speed_message,
 )
 from wire.records import TRUTH
+
+if TYPE_CHECKING:  # a SITL without sensors imports nothing of them
+    from sitl.sensors import SensorSuite
 
 
 @dataclass

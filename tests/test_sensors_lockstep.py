@@ -9,6 +9,8 @@ import hashlib
 import math
 import select
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -17,7 +19,7 @@ import pytest
 
 from sitl.__main__ import _setup, build_parser
 from sitl.sensors import SampleClock
-from tests.process_helpers import spawned, start_sitl
+from tests.process_helpers import ROOT, spawned, start_sitl
 from wire.codec import Codec, mavlink
 from wire.messages import actuator_message, decode_actuator
 from wire.sensor_messages import decode_sensor_tick, is_dvl_odometry
@@ -159,3 +161,11 @@ def test_a_sensor_failed_while_running_goes_silent_from_the_next_step() -> None:
     # 46 measured at steps 0 .. 300 (floor(300 dt 5 Hz) + 1); 2 % lost: fewer than 30 kept has
     # a binomial probability under 1e-20
     assert dvl_before >= 30 and dvl_after == 0
+
+
+def test_a_sitl_without_sensors_imports_none_of_them() -> None:
+    code = ("import sys, sitl.__main__ as m; m._setup(m.build_parser().parse_args([])); "
+            "print(sorted(n for n in sys.modules if 'sensor' in n))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout
+    assert out.strip() == "[]"
