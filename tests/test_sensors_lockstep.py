@@ -94,7 +94,8 @@ def test_a_sitl_with_sensors_sends_them_at_their_rates_on_a_real_socket(tmp_path
     profile = write_profile(tmp_path / "exact.toml")
     with spawned() as spawn:
         sitl, port = start_sitl(spawn, "--sensors", str(profile), "--max-steps", str(steps))
-        ticks, heading_steps, dvl_times, fix_times = play_autopilot(sitl, port)
+        ticks, heading_steps, dvl_times, fix_arrivals = play_autopilot(sitl, port)
+    fix_times = set(fix_arrivals)
     # the tick every step 0 .. steps (the last one sent before it stops)
     assert ticks == set(range(steps + 1))
     expected = {name: [k for k in range(steps + 1) if SampleClock.of(rate, DT_US).due(k)]
@@ -105,13 +106,17 @@ def test_a_sitl_with_sensors_sends_them_at_their_rates_on_a_real_socket(tmp_path
     assert dvl_times == {k * DT_US for k in expected["dvl"]}
     late = 50  # 1.5 s / 0.03 s
     assert fix_times == {k * DT_US for k in expected["fix"] if k + late <= steps}
+    # each fix came with the tick of the step it was measured at plus the latency
+    assert {t // DT_US + late for t in fix_times} == set(fix_arrivals.values())
+    assert all(step - t // DT_US == late for t, step in fix_arrivals.items())
 
 
-def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
+def play_autopilot(sitl, port: int) -> tuple[set, set, set, dict]:
     """A bare client on a real UDP socket: it greets the SITL, answers every HIL_SENSOR tick
     with an armed HIL_ACTUATOR_CONTROLS of that time, and collects what came until the SITL
-    exits after its --max-steps. Each sample's step is taken as sent (its time) or, for the AHRS,
-    the tick's step."""
+    exits after its --max-steps: the ticks' steps, the steps with an AHRS sample, the DVL
+    samples' times, and each fix's time with the step it arrived in (a step's samples come
+    before its tick: the step after the last tick heard)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     codec, addr = Codec(1, 1), ("127.0.0.1", port)
@@ -120,7 +125,8 @@ def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
     ticks: set[int] = set()
     heading_steps: set[int] = set()
     dvl_times: set[int] = set()
-    fix_times: set[int] = set()
+    fix_arrivals: dict[int, int] = {}
+    last_tick = -1
     deadline = time.monotonic() + 300.0  # a failure bound only: the run ends when the SITL exits
     while sitl.poll() is None and time.monotonic() < deadline:
         if not select.select([sock], [], [], 0.5)[0]:
@@ -130,6 +136,7 @@ def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
             if kind == "HIL_SENSOR":
                 tick = decode_sensor_tick(msg)
                 ticks.add(tick.time_usec // DT_US)
+                last_tick = max(last_tick, tick.time_usec // DT_US)
                 if tick.heading is not None:
                     heading_steps.add(tick.time_usec // DT_US)
                 sock.sendto(codec.encode(actuator_message(
@@ -138,10 +145,10 @@ def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
                 assert is_dvl_odometry(msg), "an exact state went out with sensors on"
                 dvl_times.add(msg.time_usec)
             elif kind == "GPS_INPUT":
-                fix_times.add(msg.time_usec)
+                fix_arrivals.setdefault(msg.time_usec, last_tick + 1)
     sock.close()
     assert sitl.poll() == 0, "the SITL did not stop after --max-steps"
-    return ticks, heading_steps, dvl_times, fix_times
+    return ticks, heading_steps, dvl_times, fix_arrivals
 
 
 def test_a_sensor_failed_while_running_goes_silent_from_the_next_step() -> None:
