@@ -81,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensors", default=None, metavar="PROFILE",
                    help="simulated sensors: a bundled profile name or a .toml file "
                         "(docs/sensors.md); without it the autopilot gets the exact state")
+    p.add_argument("--origin", type=floats(3, "--origin"), default=None, metavar="LAT,LON,ALT",
+                   help="local NED origin of the position fixes' lat/lon, as the autopilot's "
+                        "--origin (default: the same default)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--signing-key-file", default=None, metavar="PATH",
                    help="MAVLink 2 signing with the key in PATH (64 hex characters, mode 600; "
@@ -113,8 +116,10 @@ def _setup(args: argparse.Namespace) -> _Setup:
     sensors = None
     if args.sensors is not None:  # imported only then: without them the SITL is as it was
         from sitl.sensors import SensorSuite
+        from wire.geo import GeoOrigin
         from wire.sensor_profile import load_sensor_profile
-        sensors = SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed)
+        origin = GeoOrigin() if args.origin is None else GeoOrigin(*args.origin)
+        sensors = SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed, origin)
 
     def current_at(k: int) -> np.ndarray:
         # the simulator asks once per step, in step order (a step is never recomputed)
@@ -288,7 +293,8 @@ class _Shell:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(
-        join_negative_values(sys.argv[1:] if argv is None else argv, ("--current", "--start")))
+        join_negative_values(sys.argv[1:] if argv is None else argv,
+                             ("--current", "--start", "--origin")))
     set_verbosity(LOG, args)
     LOG.debug(f"sitl: options {vars(args)}")
     if args.listen is None:

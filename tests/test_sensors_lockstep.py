@@ -21,8 +21,9 @@ from sitl.__main__ import _setup, build_parser
 from sitl.sensors import SampleClock
 from tests.process_helpers import ROOT, spawned, start_sitl
 from wire.codec import Codec, mavlink
+from wire.geo import GeoOrigin
 from wire.messages import actuator_message, decode_actuator
-from wire.sensor_messages import decode_sensor_tick, is_dvl_odometry
+from wire.sensor_messages import decode_fix, decode_sensor_tick, is_dvl_odometry
 from wire.sensor_profile import with_value
 
 DT_US = 30_000
@@ -176,3 +177,21 @@ def test_a_sitl_without_sensors_imports_none_of_them() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_the_fixes_are_placed_by_the_origin_given_as_the_autopilot_is_given_it() -> None:
+    origin = GeoOrigin(-33.9, 151.2, 0.0)
+    sim = _setup(build_parser().parse_args(["--speed", "0", "--sensors", "ropos-usbl",
+                                            "--origin=-33.9,151.2,0"])).sim
+    assert sim.sensors.origin == origin
+    sim.sensors.set_profile(with_value(sim.sensors.profile, "fix.outlier_probability", 0.0))
+    out, fixes = sim.start(0.0), []
+    while not fixes:
+        fixes = [m for m in out.to_autopilot if m.get_type() == "GPS_INPUT"]
+        out = sim.on_command(decode_actuator(actuator_message(
+            sim.time_usec, np.array([0.0, 0.0]), True)), 0.0)
+    # at rest at the start (-2, 6) m: a miss beyond 5 sigma = 7.5 m has probability
+    # exp(-25 / 2) = 4e-6 (the distance of a 2-D normal error is Rayleigh)
+    fix = decode_fix(fixes[0], origin)
+    assert math.hypot(fix.north_m + 2.0, fix.east_m - 6.0) < 7.5
+    assert abs(fixes[0].lat / 1e7 - (-33.9)) < 1e-3 and abs(fixes[0].lon / 1e7 - 151.2) < 1e-3
