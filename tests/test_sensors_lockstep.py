@@ -195,3 +195,13 @@ def test_the_fixes_are_placed_by_the_origin_given_as_the_autopilot_is_given_it()
     fix = decode_fix(fixes[0], origin)
     assert math.hypot(fix.north_m + 2.0, fix.east_m - 6.0) < 7.5
     assert abs(fixes[0].lat / 1e7 - (-33.9)) < 1e-3 and abs(fixes[0].lon / 1e7 - 151.2) < 1e-3
+
+
+def test_a_bad_profile_stops_the_sitl_before_it_listens(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\ndescription = "x"\n[fix]\nrate_hz = 1.0\nsigma_m = -1.0\n')
+    done = subprocess.run([sys.executable, "-m", "sitl", "--sensors", str(bad), "--listen",
+                           "127.0.0.1:0"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 2
+    assert f"sitl: {bad}: fix.sigma_m = -1 outside (0, 10000]" in done.stderr
+    assert "listening" not in done.stderr
