@@ -77,7 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gm-sigma", type=float, default=0.0,
                    help="Gauss-Markov current: stationary std in m/s per axis (0 = constant)")
     p.add_argument("--gm-tau", type=float, default=60.0, help="Gauss-Markov time constant in s")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Gauss-Markov current")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the Gauss-Markov current and of the sensors' noise")
+    p.add_argument("--sensors", default=None, metavar="PROFILE",
+                   help="simulated sensors: a bundled profile name or a .toml file "
+                        "(docs/sensors.md); without it the autopilot gets the exact state")
+    p.add_argument("--origin", type=floats(3, "--origin"), default=None, metavar="LAT,LON,ALT",
+                   help="local NED origin of the position fixes' lat/lon, as the autopilot's "
+                        "--origin (default: the same default)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--signing-key-file", default=None, metavar="PATH",
                    help="MAVLink 2 signing with the key in PATH (64 hex characters, mode 600; "
@@ -108,6 +115,13 @@ def _setup(args: argparse.Namespace) -> _Setup:
     field = CurrentField(args.current, gm, seed=args.seed)
     plant = Plant.from_vehicle(vehicle, args.integrator)
     dt_s = dt_us * 1e-6
+    sensors = None
+    if args.sensors is not None:  # imported only then: without them the SITL is as it was
+        from sitl.sensors import SensorSuite
+        from wire.geo import GeoOrigin
+        from wire.sensor_profile import load_sensor_profile
+        origin = GeoOrigin() if args.origin is None else GeoOrigin(*args.origin)
+        sensors = SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed, origin)
 
     def current_at(k: int) -> np.ndarray:
         # the simulator asks once per step, in step order (a step is never recomputed)
@@ -124,7 +138,7 @@ def _setup(args: argparse.Namespace) -> _Setup:
         initial_state(vehicle, args.start), dt_us,
         lambda k, x, f, v: plant.step_floats(k * dt_s, tuple(x), f[0], f[1], float(v[0]),
                                              float(v[1]), dt_s), current_at,
-        vehicle.limits, speed=args.speed, publish_truth=bool(args.truth),
+        vehicle.limits, speed=args.speed, publish_truth=bool(args.truth), sensors=sensors,
         actuators=sim_params.thrusters,
     )
     return _Setup(vehicle, sim, dt_s, sim_params, signing, save_failures)
@@ -296,7 +310,8 @@ class _Shell:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(
-        join_negative_values(sys.argv[1:] if argv is None else argv, ("--current", "--start")))
+        join_negative_values(sys.argv[1:] if argv is None else argv,
+                             ("--current", "--start", "--origin")))
     set_verbosity(LOG, args)
     LOG.debug(f"sitl: options {vars(args)}")
     if args.listen is None:
@@ -316,6 +331,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim = setup.sim
     _say(f"{setup.vehicle.name} listening on {host}:{port}, dt {setup.dt_s} s, "
          f"speed {args.speed}")
+    if sim.sensors is not None:
+        _say(sim.sensors.describe())
     try:
         shell.run(stop, args.max_steps)
     finally:
