@@ -13,6 +13,12 @@ parameters, as ArduPilot's SITL builds list their SIM_* parameters, and relays:
   ground station's parameter download that a list is under way, MAVProxy's among them);
 - the SITL's STATUSTEXT (the change and the step it is in force from, or why it refused) goes to
   every ground station as it came.
+The sensors' group (`wire.sensor_sim_params`) exists only on a SITL run with --sensors, which
+the autopilot is not told: it learns it from the SITL's table, whose param_count is the
+thrusters' alone or theirs and the sensors' (a group of fixed size). The group is listed from
+then on, after the thrusters', its first values mirrored silently as the rest of the table is; a
+ground station that fetched the list before the SITL was heard sees the count grow on its next
+PARAM_VALUE (MAVProxy and QGroundControl fetch again).
 Before a SITL has been heard (its step learnt, when its table is asked for with
 PARAM_REQUEST_LIST) a SIM_* set is refused at once, with a STATUSTEXT saying why.
 """
@@ -32,11 +38,13 @@ class SimParamRelay:
 
     def __init__(self, vehicle: Vehicle, system_id: int,
                  to_sitl: Callable[[MavlinkMessage], None]) -> None:
+        self.vehicle = vehicle
         self.store = ParamStore(sim_param_specs(vehicle))
         self.system_id = system_id
         self._to_sitl = to_sitl
         self.sitl_known = False  # a SITL has announced its step: a set can reach it
         self._asked: set[str] = set()  # names forwarded whose answer has not come
+        self._unheard: set[str] = set()  # learnt late, no value from the SITL yet
 
     def forward(self, name: str, value: float) -> str | None:
         if not self.sitl_known:
@@ -57,11 +65,27 @@ class SimParamRelay:
         """The SITL's PARAM_VALUE or STATUSTEXT: what every ground station is to get."""
         if msg.get_type() == "STATUSTEXT":
             return [msg]
-        name = decode_char_field(msg.param_id) if msg.get_type() == "PARAM_VALUE" else ""
+        if msg.get_type() != "PARAM_VALUE":
+            return []
+        self._learn(int(msg.param_count))
+        name = decode_char_field(msg.param_id)
         if name not in self.store:
             return []
         before = self.store[name]
         out = server.confirmed(name, float(msg.param_value))
         asked = name in self._asked
         self._asked.discard(name)
-        return out if asked or self.store[name] != before else []
+        first = name in self._unheard
+        self._unheard.discard(name)
+        return out if asked or (self.store[name] != before and not first) else []
+
+    def _learn(self, sitl_count: int) -> None:
+        """The SITL lists the sensors' group too: so does the mirror, from now on."""
+        if sitl_count == len(self.store):
+            return
+        from wire.sensor_profile import SensorProfile  # only for a SITL with sensors
+        specs = sim_param_specs(self.vehicle, SensorProfile("sitl", "the SITL's, as heard"))
+        if sitl_count == len(specs) and len(self.store) < len(specs):
+            known = set(self.store)
+            self.store = ParamStore(specs, self.store.values())
+            self._unheard = {spec.name for spec in specs} - known

@@ -133,7 +133,7 @@ def _setup(args: argparse.Namespace) -> _Setup:
     signing = (Signing.from_key_file(args.signing_key_file, on_save_failed=save_failures.put)
                if args.signing_key_file is not None else None)
     sim_params = SimParams(vehicle, dt_s, system_id=instance_system_id(args.instance),
-                           component_id=SITL_COMPONENT_ID)
+                           component_id=SITL_COMPONENT_ID, sensors=sensors)
     sim = LockstepSimulator(
         initial_state(vehicle, args.start), dt_us,
         lambda k, x, f, v: plant.step_floats(k * dt_s, tuple(x), f[0], f[1], float(v[0]),

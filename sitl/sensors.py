@@ -160,6 +160,11 @@ class SensorSuite:
     def profile(self) -> SensorProfile:
         return self._profile
 
+    @property
+    def next_step(self) -> int:
+        """The step a profile set now is first measured with (`set_profile`)."""
+        return self._next_k
+
     def set_profile(self, profile: SensorProfile) -> None:
         """Take a new profile from the next step measured on (samples in flight keep their
         delivery step). A changed ahrs.gyro_bias_rad_s steps the drifting bias by the change."""

@@ -222,8 +222,9 @@ OnParamChange = Callable[[str, float], None]
 class RelayedParams(Protocol):
     """Another component's parameters that this one lists and relays (the autopilot lists the
     SITL's SIM_*, as ArduPilot's SITL builds show theirs): ``store`` mirrors the values the owner
-    last confirmed; ``forward(name, value)`` sends it a checked set and returns None, or why it
-    cannot (the set is then refused at once)."""
+    last confirmed (read at each use: it may grow once the owner's table is heard);
+    ``forward(name, value)`` sends it a checked set and returns None, or why it cannot (the set
+    is then refused at once)."""
 
     store: ParamStore
 
@@ -250,8 +251,15 @@ class ParamServer:
         self._system_id = system_id
         self._component_id = component_id
         self._relayed = relayed
-        self._stores = (store,) if relayed is None else (store, relayed.store)
-        self._count = sum(len(s) for s in self._stores)
+
+    @property
+    def _stores(self) -> tuple[ParamStore, ...]:
+        # read each time: a relay may learn its owner's table late (the SITL's sensor group)
+        return (self._store,) if self._relayed is None else (self._store, self._relayed.store)
+
+    @property
+    def _count(self) -> int:
+        return sum(len(s) for s in self._stores)
 
     @property
     def store(self) -> ParamStore:

@@ -28,6 +28,9 @@ from wire.text_file import read_text
 PROFILE_DIR = Path(__file__).parent / "sensor_profiles"
 MAX_RATE_HZ = 1000.0  # above any navigation sensor here; keeps the sample clock's integers small
 MAX_LATENCY_S = 60.0
+MAX_NOISE_SCALE = 1e3
+MAX_GYRO_BIAS_RAD_S = 1.0
+MAX_OUTAGE_END_S = 1e9
 
 
 def _number(where: str, value: object, lo: float, hi: float, *, open_lo: bool = False) -> None:
@@ -72,7 +75,8 @@ class AhrsProfile:
         _number(f"{s}.heading_sigma_rad", self.heading_sigma_rad, 0.0, math.pi)
         _number(f"{s}.yaw_rate_sigma_rad_s", self.yaw_rate_sigma_rad_s, 0.0, 10.0)
         _number(f"{s}.heading_bias_rad", self.heading_bias_rad, -math.pi, math.pi)
-        _number(f"{s}.gyro_bias_rad_s", self.gyro_bias_rad_s, -1.0, 1.0)
+        _number(f"{s}.gyro_bias_rad_s", self.gyro_bias_rad_s, -MAX_GYRO_BIAS_RAD_S,
+                MAX_GYRO_BIAS_RAD_S)
         _number(f"{s}.gyro_bias_walk_rad_s_sqrt_s", self.gyro_bias_walk_rad_s_sqrt_s, 0.0, 0.1)
         _probability(f"{s}.dropout_probability", self.dropout_probability)
         _flag(f"{s}.failed", self.failed)
@@ -133,8 +137,8 @@ class FixProfile:
             where = f"{s}.outages_s[{i}]"
             if not (isinstance(outage, tuple) and len(outage) == 2):
                 raise SensorProfileError(f"{where} must be [start_s, end_s], got {outage!r}")
-            _number(f"{where} start", outage[0], 0.0, 1e9)
-            _number(f"{where} end", outage[1], 0.0, 1e9)
+            _number(f"{where} start", outage[0], 0.0, MAX_OUTAGE_END_S)
+            _number(f"{where} end", outage[1], 0.0, MAX_OUTAGE_END_S)
             if not outage[0] < outage[1]:
                 raise SensorProfileError(f"{where} = [{outage[0]:g}, {outage[1]:g}] ends before "
                                          "it starts")
@@ -156,7 +160,7 @@ class SensorProfile:
     source: str = "<built in code>"
 
     def __post_init__(self) -> None:
-        _number("noise_scale", self.noise_scale, 0.0, 1e3, open_lo=True)
+        _number("noise_scale", self.noise_scale, 0.0, MAX_NOISE_SCALE, open_lo=True)
 
 
 _SECTIONS: dict[str, type[AhrsProfile] | type[DvlProfile] | type[FixProfile]] = {

@@ -2,19 +2,27 @@
 world while it runs (ArduPilot's SIM_* idea), served by the SITL (component 191) and listed by
 the autopilot, which relays them (docs/thrusters.md, "Setting SIM_* parameters").
 
-One table, `sim_param_specs(vehicle)`, built from groups: each group is a function of the
-vehicle returning its specs; a new group (e.g. the sensors') is one more function in `GROUPS`.
-Defaults come from the vehicle file (its optional `[thrusters]` table); names are at most 16
-characters (MAVLink's param_id), with the SIM_ prefix the autopilot routes on.
+One table, `sim_param_specs(vehicle, sensors)`, built from groups: each group is a function of a
+`SimContext` (the vehicle, and the sensor profile when the SITL simulates sensors) returning its
+specs; a new group is one more function in `GROUPS`. The thrusters' defaults come from the vehicle
+file (its optional `[thrusters]` table), the sensors' from the profile
+(`wire.sensor_sim_params`, imported only when there is one: a SITL without sensors has exactly
+the thrusters' table, and imports nothing of the sensors). Names are at most 16 characters
+(MAVLink's param_id), with the SIM_ prefix the autopilot routes on.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from wire.codec import mavlink
 from wire.params import ParamSpec
 from wire.vehicle import THRUSTER_RATE_MAX, THRUSTER_TAU_MAX_S, Vehicle
+
+if TYPE_CHECKING:  # a SITL without sensors imports nothing of them
+    from wire.sensor_profile import SensorProfile
 
 SITL_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 """191: the SITL's MAVLink component (the autopilot is 1 of the same system), which serves the
@@ -25,8 +33,18 @@ CHANNELS = ("U", "R")
 _UNITS = {"U": ("N", "surge force"), "R": ("N m", "yaw moment")}
 
 
-def thruster_specs(vehicle: Vehicle) -> tuple[ParamSpec, ...]:
+@dataclass(frozen=True)
+class SimContext:
+    """What the SIM_* groups are built from: the vehicle, and the sensor profile the SITL
+    simulates (None: no sensors, no sensor group)."""
+
+    vehicle: Vehicle
+    sensors: SensorProfile | None = None
+
+
+def thruster_specs(context: SimContext) -> tuple[ParamSpec, ...]:
     """SIM_THR_*: lag, rate limit, deadband and efficiency per channel, and the stuck mask."""
+    vehicle = context.vehicle
     t = vehicle.thrusters
     specs: list[ParamSpec] = []
     for index, (ch, limit) in enumerate(zip(CHANNELS, vehicle.limits.tolist(), strict=True)):
@@ -48,12 +66,25 @@ def thruster_specs(vehicle: Vehicle) -> tuple[ParamSpec, ...]:
     return tuple(specs)
 
 
-GROUPS: tuple[Callable[[Vehicle], tuple[ParamSpec, ...]], ...] = (thruster_specs,)
+def sensor_specs(context: SimContext) -> tuple[ParamSpec, ...]:
+    """SIM_SNS_*, SIM_AHRS_*, SIM_DVL_*, SIM_FIX_*, SIM_*_BIAS: the sensors' faults and noise
+    (`wire.sensor_sim_params`); none without a sensor profile."""
+    if context.sensors is None:
+        return ()
+    from wire.sensor_sim_params import sensor_param_specs
+    return sensor_param_specs(context.sensors)
 
 
-def sim_param_specs(vehicle: Vehicle) -> tuple[ParamSpec, ...]:
-    """Every SIM_* parameter of the SITL running `vehicle`, in table order."""
-    specs = tuple(spec for group in GROUPS for spec in group(vehicle))
+GROUPS: tuple[Callable[[SimContext], tuple[ParamSpec, ...]], ...] = (thruster_specs,
+                                                                      sensor_specs)
+
+
+def sim_param_specs(vehicle: Vehicle,
+                    sensors: SensorProfile | None = None) -> tuple[ParamSpec, ...]:
+    """Every SIM_* parameter of the SITL running `vehicle` with the sensor profile `sensors`
+    (None: none simulated), in table order."""
+    context = SimContext(vehicle, sensors)
+    specs = tuple(spec for group in GROUPS for spec in group(context))
     wrong = [s.name for s in specs if not s.name.startswith(SIM_PREFIX)]
     if wrong:
         raise ValueError(f"SIM_* parameters must start with {SIM_PREFIX}: {', '.join(wrong)}")
