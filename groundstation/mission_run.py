@@ -5,6 +5,8 @@ and each, in step order, a row of the recording.
 
 - `VehicleFacts`: what the vehicle says of itself (model constants, NED origin, RX counters).
 - `CriticalWatch`: whether it says it cannot fly on (HEARTBEAT CRITICAL), and why (STATUSTEXT).
+- every STATUSTEXT an event of the recording, at the newest telemetry's time; a SITL's SIM_*
+  change (`SITL: NAME = V from step K`, relayed by the autopilot) at step K's.
 - `MissionBounds`: which steps are the mission's (from its arming to its completion).
 - `ReorderBuffer`: the samples not yet recorded, put in step order; a gap is given up once the
   newest sample is REORDER_WINDOW_STEPS on, never filled in.
@@ -36,6 +38,7 @@ from wire.messages import DT_NAME
 from wire.modes import MODE_AUTO
 from wire.planner import ARRIVAL_TOLERANCE_S, MissionPlan
 from wire.records import MODEL_CONSTANT_NAMES, RX_BAD, RX_DROP, RX_SIGN, TELEMETRY, TRUTH
+from wire.sim_params import change_step
 
 MODEL_CONSTANTS = (*MODEL_CONSTANT_NAMES, DT_NAME)
 # a sample missing while later ones arrive is given up once the newest is this many steps on
@@ -265,7 +268,7 @@ class MissionRun:
         if msg_type == "STATUSTEXT":
             for severity, text in self._texts.add(msg):
                 level = "WARN" if severity <= mavlink.MAV_SEVERITY_WARNING else "INFO"
-                self.events.append((self.t_now_s, text, level))
+                self.events.append((self._text_time_s(text), text, level))
                 self.critical.on_text(severity, text)
         elif msg_type == "HEARTBEAT":
             self.critical.on_heartbeat(msg)
@@ -273,6 +276,12 @@ class MissionRun:
             self._on_telemetry(msg, TELEMETRY.decode(msg))
         else:
             self.facts.take(msg)
+
+    def _text_time_s(self, text: str) -> float:
+        """When a text is placed on the timeline: a SITL's SIM_* change at the step it names
+        (it arrives a step or two later), any other at the newest telemetry's time."""
+        step, dt_us = change_step(text), self.facts.constants.get(DT_NAME)
+        return self.t_now_s if step is None or not dt_us else step * dt_us * 1e-6
 
     def _on_telemetry(self, msg: MavlinkMessage, sample: dict[str, float]) -> None:
         step = sample_step(sample, self.facts.constants.get(DT_NAME))

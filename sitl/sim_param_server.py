@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 from sitl.thrusters import ThrusterBank, thruster_params
 from wire.codec import MavlinkMessage, mavlink
 from wire.params import ParamServer, ParamStore
-from wire.sim_params import sim_param_specs
+from wire.sim_params import change_text, sim_param_specs
 from wire.statustext import statustext_message
 from wire.vehicle import Vehicle
 
@@ -61,7 +61,7 @@ class SimParams:
         self._step, self._changed = step, []
         answer = Answer(replies=self.server.handle(msg, 0.0))
         for name, value, in_force in self._changed:
-            text = f"SITL: {name} = {value:g} from step {in_force}"
+            text = change_text(name, value, in_force)
             answer.events += statustext_message(mavlink.MAV_SEVERITY_NOTICE, text)
             answer.said.append(text)
         return answer

@@ -13,6 +13,7 @@ the thrusters' table, and imports nothing of the sensors). Names are at most 16 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -93,3 +94,18 @@ def sim_param_specs(vehicle: Vehicle,
 
 def is_sim_param(name: str) -> bool:
     return name.startswith(SIM_PREFIX)
+
+
+_CHANGE = re.compile(r"SITL: (SIM_\w+) = \S+ from step (\d+)")
+
+
+def change_text(name: str, value: float, step: int) -> str:
+    """The SITL's STATUSTEXT for a change in force from lockstep step `step` (its time step dt):
+    relayed by the autopilot, an event in a ground station's recording (`change_step`)."""
+    return f"SITL: {name} = {value:g} from step {step}"
+
+
+def change_step(text: str) -> int | None:
+    """The step a SITL's change text names, None for any other text."""
+    match = _CHANGE.fullmatch(text)
+    return None if match is None else int(match.group(2))
