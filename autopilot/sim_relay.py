@@ -80,12 +80,16 @@ class SimParamRelay:
         return out if asked or (self.store[name] != before and not first) else []
 
     def _learn(self, sitl_count: int) -> None:
-        """The SITL lists the sensors' group too: so does the mirror, from now on."""
+        """The mirror takes the table whose size the SITL's is: the thrusters' alone, or with
+        the sensors' group (a SITL restarted with other --sensors changes it again)."""
         if sitl_count == len(self.store):
             return
-        from wire.sensor_profile import SensorProfile  # only for a SITL with sensors
-        specs = sim_param_specs(self.vehicle, SensorProfile("sitl", "the SITL's, as heard"))
-        if sitl_count == len(specs) and len(self.store) < len(specs):
-            known = set(self.store)
-            self.store = ParamStore(specs, self.store.values())
-            self._unheard = {spec.name for spec in specs} - known
+        specs = sim_param_specs(self.vehicle)
+        if sitl_count != len(specs):
+            from wire.sensor_profile import SensorProfile  # only for a SITL with sensors
+            specs = sim_param_specs(self.vehicle, SensorProfile("sitl", "the SITL's, as heard"))
+        if sitl_count == len(specs):
+            known = self.store.values()
+            self.store = ParamStore(specs, {n: v for n, v in known.items()
+                                            if any(s.name == n for s in specs)})
+            self._unheard = {spec.name for spec in specs} - set(known)

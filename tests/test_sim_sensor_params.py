@@ -182,3 +182,14 @@ def test_a_set_through_the_autopilot_changes_the_suite_from_the_step_it_names(
     (value,) = [m for m in relayed if m.get_type() == "PARAM_VALUE"]
     assert (decode_char_field(value.param_id), value.param_value) == ("SIM_DVL_FAIL", 1.0)
     assert value.param_index == len(world.node.params) + N_THRUSTERS + 2
+
+
+def test_a_sitl_restarted_without_sensors_shrinks_the_list_again() -> None:
+    world = SensorWorld()
+    world.start()
+    world.sitl = World().sitl  # another SITL on the link, without --sensors, the same step
+    _, to_sitl = world.gcs(param_set("SIM_THR_EFF_U", 0.5))
+    assert joined_statustexts(world.to_sitl(to_sitl)) == [
+        "SITL: SIM_THR_EFF_U = 0.5 from step 0"]  # its PARAM_VALUE's count is the thrusters'
+    listed, _ = world.gcs(mavlink.MAVLink_param_request_list_message(1, 1))
+    assert len(listed) == len(world.node.params) + N_THRUSTERS
