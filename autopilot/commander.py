@@ -310,6 +310,17 @@ class Commander:
         self._fx.say(_M.MAV_SEVERITY_CRITICAL, f"Numerical fault: {reason}{action}")
         self._fx.hurry_status()
 
+    def on_nav_bad(self, sd_m: float, bound_m: float, stop: bool) -> None:
+        """The estimate no longer good enough (docs/navigation.md): CRITICAL; with `stop`
+        (NAV_FS_ACTION 1) zero thrust, disarmed; else the vehicle coasts on the estimate."""
+        action = ": disarmed" if stop and self.failsafe_disarm() else ": coasting on"
+        self._fx.say(_M.MAV_SEVERITY_CRITICAL, f"Navigation: position sd {sd_m:.2f} m over "
+                                               f"NAV_POS_SD_MAX {bound_m:g} m{action}")
+        self._fx.hurry_status()
+
+    def on_nav_good(self, sd_m: float) -> None:
+        self._fx.say(_M.MAV_SEVERITY_NOTICE, f"Navigation good again: position sd {sd_m:.2f} m")
+
     def on_gcs_back(self, silent_s: float) -> None:
         self._fx.say(_M.MAV_SEVERITY_NOTICE, f"Ground station back after {silent_s:.1f} s"
                                              f"{self._gcs_action_taken}")

@@ -11,6 +11,11 @@ import math
 from collections.abc import Callable
 
 from autopilot.laws.qv import QVModel
+from autopilot.navigation.report import (
+    estimator_status_message,
+    nav_value_messages,
+    odometry_message,
+)
 from autopilot.vehicle_status import NO_COUNTS, VehicleStatus
 from autopilot.version import installed_flight_sw_version
 from wire.codec import MavlinkMessage, mavlink, saturated_float32
@@ -266,7 +271,8 @@ BUILDERS: dict[int, Callable[[VehicleStatus], list[MavlinkMessage]]] = {
         sys_status_message(s.obs is not None and not s.sitl_lost, s.rx,
                            sum(n for _, n in s.faults))],
     _M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: lambda s: model_constant_messages(
-        s.qv, time_boot_ms(s.obs)),
+        s.qv, time_boot_ms(s.obs)) + ([] if s.nav is None else nav_value_messages(
+            s.nav, time_boot_ms(s.obs))),
     # DT_US: the step is the SITL's, known once it has spoken
     _M.MAVLINK_MSG_ID_NAMED_VALUE_INT: lambda s: ([] if s.obs is None else [
         dt_message(s.dt_us, time_boot_ms(s.obs))]) + rx_counter_messages(s.rx, time_boot_ms(s.obs))
@@ -278,6 +284,10 @@ BUILDERS: dict[int, Callable[[VehicleStatus], list[MavlinkMessage]]] = {
     _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda s: [] if s.obs is None else [
         global_position_message(s.obs, s.origin)],
     _M.MAVLINK_MSG_ID_MISSION_CURRENT: mission_current_of,
+    # the navigation filter's, only while it runs (docs/navigation.md)
+    _M.MAVLINK_MSG_ID_ODOMETRY: lambda s: [] if s.nav is None else [odometry_message(s.nav)],
+    _M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: lambda s: [] if s.nav is None else [
+        estimator_status_message(s.nav)],
     _M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda s: [autopilot_version_message()],
 }
 """The builder of each streamed or requestable message, from one status record."""

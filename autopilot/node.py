@@ -33,6 +33,7 @@ from autopilot.mavlink.params import ParamStore
 from autopilot.message_builders import heartbeat, statustext_message
 from autopilot.mission_acceptance import accept_mission
 from autopilot.mission_engine import Event
+from autopilot.navigation.intake import Navigation
 from autopilot.numeric_guard import NOT_FINITE, speed_bounds, state_trouble
 from autopilot.outbox import Outbox
 from autopilot.param_table import after_change, controller_from_params, param_specs
@@ -109,6 +110,7 @@ class AutopilotNode:
         self._pending = Outbox()  # produced by callbacks, flushed with the current reply
         self.steps_computed = 0
         self.sitl = SitlWatch()
+        self.navigation = Navigation(self.model, self.origin)  # fed by the SITL's sensors
         self.rx = RxCounters()  # the links' receive counters, kept current by the UDP shell
         self.faults = FaultLog()  # what was contained, here and in the UDP shell
         self._tick_hold_s = -math.inf  # no tick before this (one raised)
@@ -293,6 +295,7 @@ class AutopilotNode:
         # armed as the commander now says (a law's fault in this step has disarmed)
         actuator = actuator_message(obs.time_usec, step.f / self.full_scale, cmd.armed)
         self._answer = Answer(obs.step, cmd.armed, actuator, step.next_state)
+        self.navigation.commanded(step.f)
         if cmd.armed:
             cmd.last_armed_step = obs.step
         self.steps_computed += 1
@@ -365,7 +368,7 @@ class AutopilotNode:
             fault=cmd.fault, mission_items=len(missions.items), mission_seq=missions.current_seq,
             mission_running=cmd.mission is not None,
             mission_complete=cmd.mission is not None and cmd.mission.complete,
-            faults=tuple(self.faults.nonzero()))
+            faults=tuple(self.faults.nonzero()), nav=self.navigation.report())
 
     def _here(self) -> np.ndarray:
         """The hand point a target's or a first waypoint's distance is measured from: the last

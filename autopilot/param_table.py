@@ -22,6 +22,7 @@ from autopilot.laws import LAWS, law_named, law_of_code
 from autopilot.laws.settings import Gains
 from autopilot.mavlink.params import ParamRejected, ParamSpec, ParamStore, ValueCheck
 from autopilot.mission_acceptance import plan_for, speed_problem
+from autopilot.navigation.params import NAV_PARAMS
 from wire.errors import MissionRejected
 from wire.geo import GeoOrigin
 from wire.mission_items import MissionItem
@@ -100,6 +101,7 @@ def param_specs(
                   "a GUIDED velocity, position-and-velocity or acceleration target lapses this "
                   "long after it was taken (the SITL's simulated time) unless a new one comes: "
                   "the hand point then holds where the reference was (ArduSub's 3 s)"),
+        *NAV_PARAMS,
     )
 
 

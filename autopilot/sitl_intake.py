@@ -1,6 +1,9 @@
 """The SITL's messages decoded, sans-IO: its announcements (the actuator full scale SIM_FS_U and
 SIM_FS_R, the step DT_US, the pace SIM_SPEED, SIM_FAULT for a step it could not integrate) and the
-ODOMETRY the control step takes, once the step and the full scale are known.
+ODOMETRY the control step takes, once the step and the full scale are known; or, when the SITL
+sends sensors instead of its exact state, their messages, which the navigation filter turns into
+the step's observation at each HIL_SENSOR tick (`autopilot.navigation.intake`), the navigation
+failsafe checked before the step is controlled.
 
 `SitlIntake.feed` turns one message into what the node does with it; the UDP shell only sends
 what comes back and prints what is to be said. A SITL of another actuator scale is refused
@@ -15,6 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from autopilot.navigation.health import Verdict
+from autopilot.navigation.intake import is_sensor_message
+from autopilot.navigation.params import NavFsAction
 from autopilot.node import AutopilotNode
 from autopilot.outbox import Outbox
 from wire.codec import MavlinkMessage
@@ -85,6 +91,8 @@ class SitlIntake:
             except ValueError as exc:
                 return self._refused("SIM_SPEED", str(exc))
             return Fed()
+        if is_sensor_message(msg):
+            return self._sensed(msg)
         if msg.get_type() != "ODOMETRY" or not self.ready:
             return Fed()  # not before the step and the actuator scale are known
         assert self.dt_us is not None
@@ -92,6 +100,27 @@ class SitlIntake:
             return Fed(obs=decode_odometry(msg, self.dt_us))
         except MessageError as exc:
             return self._refused("ODOMETRY", str(exc))
+
+    def _sensed(self, msg: MavlinkMessage) -> Fed:
+        """A sensor message: the filter's estimate is the step's observation (at a tick), and
+        the navigation failsafe is checked before the step is controlled."""
+        if not self.ready:
+            return Fed()
+        assert self.dt_us is not None
+        node = self._node
+        try:
+            obs = node.navigation.take(msg, self.dt_us)
+        except MessageError as exc:
+            return self._refused(msg.get_type(), str(exc))
+        if obs is not None:
+            sd_m, bound_m = node.navigation.position_sd_m(), node.params["NAV_POS_SD_MAX"]
+            verdict = node.navigation.watch.check(sd_m, bound_m)
+            if verdict is Verdict.BAD:
+                node.commander.on_nav_bad(sd_m, bound_m,
+                                          node.params["NAV_FS_ACTION"] == NavFsAction.STOP)
+            elif verdict is Verdict.GOOD_AGAIN:
+                node.commander.on_nav_good(sd_m)
+        return Fed(obs=obs)
 
     def _refused(self, what: str, why: str) -> Fed:
         return Fed(out=self._node.contain(MESSAGE, f"SITL {what}", why))

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from autopilot.laws.qv import QVModel
+from autopilot.navigation.intake import NavReport
 from wire.geo import GeoOrigin
 from wire.links import RxCounters
 from wire.messages import Observation
@@ -37,3 +38,4 @@ class VehicleStatus:
     mission_running: bool = False  # a mission engine runs the stored mission
     mission_complete: bool = False  # ... and has reached its end
     faults: tuple[tuple[str, int], ...] = ()  # (kind, count) of the faults contained so far
+    nav: NavReport | None = None  # the navigation filter's estimate, when the SITL sends sensors

@@ -60,6 +60,8 @@ class NavFilter:
         self.stale = 0
         self.future = 0
         self.rollbacks = 0
+        self.last_nis: dict[str, float] = {}  # per kind, of the newest sample fused
+        self.last_refused: dict[str, bool] = {}  # per kind: the newest sample was refused
 
     @property
     def started(self) -> bool:
@@ -84,6 +86,12 @@ class NavFilter:
         s, P = self._predicted(last, t_s)
         self._slots.append(_Slot(float(t_s), s, P))
         self._trim()
+        self.add(samples)
+
+    def add(self, samples: Iterable[SensorSample]) -> None:
+        """Fuse samples at their steps, without a new step (they came with a repeated tick)."""
+        if not self._slots:
+            raise RuntimeError("NavFilter.add before start")
         earliest = self._take(samples)
         if earliest < len(self._slots) - 1:
             self.rollbacks += 1
@@ -145,13 +153,15 @@ class NavFilter:
             slot.rejected = Counter()
             for sample in sorted(slot.samples, key=_fuse_order):
                 m = measurement(sample, s, self.tuning)
-                result = update(s, P, m, self._gate_for(len(m.innovation)))
+                result = update(s, P, m, self.gate_for(len(m.innovation)))
                 s, P = result.s, result.P
+                self.last_nis[m.kind], self.last_refused[m.kind] = result.nis, not result.accepted
                 if not result.accepted:
                     slot.rejected[m.kind] += 1
             slot.s_post, slot.P_post = s, P
 
-    def _gate_for(self, dof: int) -> float:
+    def gate_for(self, dof: int) -> float:
+        """The gate's NIS bound for a sample of `dof` components."""
         if dof not in self._gate:
             self._gate[dof] = chi2_quantile(dof, self.tuning.gate_probability)
         return self._gate[dof]
