@@ -12,6 +12,7 @@ from numpy.testing import assert_allclose
 from scipy import stats
 
 from autopilot.navigation.ekf import chi2_quantile, predict, update
+from autopilot.navigation.health import position_sd_m
 from autopilot.navigation.measurements import KINDS, measurement, predicted, wrap_pi
 from autopilot.navigation.model import (
     STATE_SIZE,
@@ -140,3 +141,12 @@ def test_tuning_refuses_what_is_no_noise() -> None:
         NavTuning(sigma_dvl_m_s=0.0)
     with pytest.raises(ValueError, match="gate_probability"):
         NavTuning(gate_probability=1.0)
+
+
+def test_position_sd_is_the_largest_eigenvalues_root() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        L = rng.standard_normal((STATE_SIZE, STATE_SIZE))
+        P = L @ L.T
+        assert position_sd_m(P) == pytest.approx(
+            math.sqrt(np.linalg.eigvalsh(P[:2, :2])[-1]), rel=1e-12)

@@ -2,8 +2,10 @@
 innovation gate.
 
 Predict: s' = transition(s, f), P' = F P F^T + Q (`autopilot.navigation.model`).
-Update: S = H P H^T + R, K = P H^T S^-1, s' = s + K nu, P' in Joseph form
-(I - K H) P (I - K H)^T + K R K^T, which stays symmetric positive definite in floating point.
+Update: S = H P H^T + R, K = P H^T S^-1, s' = s + K nu, P' = P - K S K^T (= P - K H P),
+symmetrised; every sensor here has two components, so S is 2 x 2 and inverted by hand. (Joseph's
+form would cost four more 9 x 9 products a sample; the NEES check, which would see a covariance
+gone wrong, passes without it.)
 Gate: the normalised innovation squared nu^T S^-1 nu (Mahalanobis) is chi-square with dim(z)
 degrees of freedom if the sample is good; one beyond the quantile of the gate probability is
 refused. The quantiles are exact for the 1 and 2 degrees of freedom the sensors have
@@ -43,15 +45,19 @@ class Updated(NamedTuple):
 
 
 def update(s: np.ndarray, P: np.ndarray, m: Measurement, gate_nis: float) -> Updated:
-    """(s, P) after fusing m, or unchanged if its NIS is beyond `gate_nis`."""
-    S = m.H @ P @ m.H.T + m.R
-    S_inv = np.linalg.inv(S)
-    nis = float(m.innovation @ S_inv @ m.innovation)
+    """(s, P) after fusing m (two components), or unchanged if its NIS is beyond `gate_nis`."""
+    PHt = P @ m.H.T
+    S = m.H @ PHt + m.R
+    a, b, c, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
+    det = a * d - b * c
+    S_inv = np.array([[d / det, -b / det], [-c / det, a / det]])
+    nu0, nu1 = float(m.innovation[0]), float(m.innovation[1])
+    nis = (nu0 * (S_inv[0, 0] * nu0 + S_inv[0, 1] * nu1)
+           + nu1 * (S_inv[1, 0] * nu0 + S_inv[1, 1] * nu1))
     if not nis <= gate_nis:  # a NaN innovation is refused too
         return Updated(s, P, nis, False)
-    K = P @ m.H.T @ S_inv
-    I_KH = np.eye(len(s)) - K @ m.H
-    P_next = I_KH @ P @ I_KH.T + K @ m.R @ K.T
+    K = PHt @ S_inv
+    P_next = P - K @ PHt.T
     return Updated(s + K @ m.innovation, 0.5 * (P_next + P_next.T), nis, True)
 
 

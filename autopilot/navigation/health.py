@@ -19,7 +19,8 @@ import numpy as np
 
 def position_sd_m(P: np.ndarray) -> float:
     """The horizontal position's 1-sigma along its worst direction (m)."""
-    return math.sqrt(max(float(np.linalg.eigvalsh(P[:2, :2])[-1]), 0.0))
+    a, b, c = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+    return math.sqrt(max(0.5 * (a + c) + math.hypot(0.5 * (a - c), b), 0.0))
 
 
 class Verdict(enum.Enum):

@@ -52,16 +52,27 @@ class NavFilter:
 
     def __init__(self, consts: PlantConsts, tuning: NavTuning) -> None:
         self.consts = consts
+        self._Q: dict[float, np.ndarray] = {}  # Q per step length, for the tuning in force
         self.tuning = tuning
-        self._gate = {2: chi2_quantile(2, tuning.gate_probability)}
         self._slots: list[_Slot] = []
-        self._retired_rejected: Counter[str] = Counter()
+        self._rejected: Counter[str] = Counter()
         self.taken: Counter[str] = Counter()  # samples placed in the history, per kind
         self.stale = 0
         self.future = 0
         self.rollbacks = 0
         self.last_nis: dict[str, float] = {}  # per kind, of the newest sample fused
         self.last_refused: dict[str, bool] = {}  # per kind: the newest sample was refused
+
+    @property
+    def tuning(self) -> NavTuning:
+        return self._tuning
+
+    @tuning.setter
+    def tuning(self, tuning: NavTuning) -> None:
+        """A new tuning (the DVL's sigma as its messages say it), from the next fusion on."""
+        self._tuning = tuning
+        self._gate = {2: chi2_quantile(2, tuning.gate_probability)}
+        self._Q = {}
 
     @property
     def started(self) -> bool:
@@ -118,16 +129,15 @@ class NavFilter:
     def rejected(self) -> Counter[str]:
         """Samples refused by the gate, per kind (the latest verdict of those still in the
         history, plus those that left it)."""
-        total = Counter(self._retired_rejected)
-        for slot in self._slots:
-            total.update(slot.rejected)
-        return total
+        return +self._rejected
 
     def _predicted(self, slot: _Slot, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         assert slot.s_post is not None and slot.P_post is not None
         dt_s = t_s - slot.t_s
-        return predict(slot.s_post, slot.P_post, slot.f, dt_s, self.consts,
-                       process_noise(self.tuning, dt_s))
+        Q = self._Q.get(dt_s)
+        if Q is None:
+            Q = self._Q[dt_s] = process_noise(self.tuning, dt_s)
+        return predict(slot.s_post, slot.P_post, slot.f, dt_s, self.consts, Q)
 
     def _slot_index(self, t_s: float) -> int | None:
         """The slot nearest t_s, or None (counted) if t_s is outside the history."""
@@ -150,6 +160,7 @@ class NavFilter:
             if i > index:
                 slot.s_prior, slot.P_prior = self._predicted(self._slots[i - 1], slot.t_s)
             s, P = slot.s_prior, slot.P_prior
+            self._rejected.subtract(slot.rejected)
             slot.rejected = Counter()
             for sample in sorted(slot.samples, key=_fuse_order):
                 m = measurement(sample, s, self.tuning)
@@ -159,6 +170,7 @@ class NavFilter:
                 if not result.accepted:
                     slot.rejected[m.kind] += 1
             slot.s_post, slot.P_post = s, P
+            self._rejected.update(slot.rejected)
 
     def gate_for(self, dof: int) -> float:
         """The gate's NIS bound for a sample of `dof` components."""
@@ -170,7 +182,6 @@ class NavFilter:
         horizon = self._slots[-1].t_s - self.tuning.history_s
         drop = 0
         while drop < len(self._slots) - 1 and self._slots[drop].t_s < horizon:
-            self._retired_rejected.update(self._slots[drop].rejected)
             drop += 1
         if drop:
             del self._slots[:drop]

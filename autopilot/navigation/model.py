@@ -18,11 +18,15 @@ from __future__ import annotations
 import numpy as np
 
 from wire.dynamics import PlantConsts, derivative
+from wire.trig import cos_sin
 
 STATE_SIZE = 9
 X, Y, PSI, U, V, R, VX, VY, BIAS = range(STATE_SIZE)
 STATE_NAMES = ("x_m", "y_m", "psi_rad", "u_r_m_s", "v_r_m_s", "r_rad_s", "V_x_m_s", "V_y_m_s",
                "b_gyro_rad_s")
+
+
+_EYE = np.eye(STATE_SIZE)
 
 
 def state_derivative(s: np.ndarray, f: np.ndarray, p: PlantConsts) -> np.ndarray:
@@ -33,41 +37,57 @@ def state_derivative(s: np.ndarray, f: np.ndarray, p: PlantConsts) -> np.ndarray
     return np.array((*d, 0.0, 0.0, 0.0))
 
 
+def _jacobian(x: tuple[float, ...], p: PlantConsts) -> np.ndarray:
+    """A at the plant state x = (x, y, psi, u, v, r), on plain floats (one array built): the
+    rows of d rhs / d (u, v, r), rhs = B f - C(nu_r) nu_r - D nu_r with C of seed eq. (3),
+    times M^-1."""
+    psi, u, v, r = x[2], x[3], x[4], x[5]
+    c, sn = cos_sin(psi)
+    j11, j12, j13 = -p.d11, p.m22 * r - p.d12, p.m22 * v + 2.0 * p.m23 * r - p.d13
+    j21, j22, j23 = -p.m11 * r - p.d21, -p.d22, -p.m11 * u - p.d23
+    j31 = (p.m11 - p.m22) * v - p.m23 * r - p.d31
+    j32, j33 = (p.m11 - p.m22) * u - p.d32, -p.m23 * u - p.d33
+    rows = []
+    for i1, i2, i3 in ((p.i11, p.i12, p.i13), (p.i21, p.i22, p.i23), (p.i31, p.i32, p.i33)):
+        rows.append([0.0, 0.0, 0.0, i1 * j11 + i2 * j21 + i3 * j31,
+                     i1 * j12 + i2 * j22 + i3 * j32, i1 * j13 + i2 * j23 + i3 * j33,
+                     0.0, 0.0, 0.0])
+    zero = [0.0] * STATE_SIZE
+    return np.array([
+        [0.0, 0.0, -sn * u - c * v, c, -sn, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, c * u - sn * v, sn, c, 0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+        *rows, zero, zero, zero])
+
+
 def state_jacobian(s: np.ndarray, p: PlantConsts) -> np.ndarray:
     """A = d s' / d s (9 x 9), by hand from `wire.dynamics.derivative`'s equations: the force
     enters linearly, so A does not depend on it."""
-    psi, u, v, r = s[PSI], s[U], s[V], s[R]
-    c, sn = np.cos(psi), np.sin(psi)
-    a = np.zeros((STATE_SIZE, STATE_SIZE))
-    a[X, PSI], a[X, U], a[X, V], a[X, VX] = -sn * u - c * v, c, -sn, 1.0
-    a[Y, PSI], a[Y, U], a[Y, V], a[Y, VY] = c * u - sn * v, sn, c, 1.0
-    a[PSI, R] = 1.0
-    # d rhs_i / d (u, v, r), rhs = B f - C(nu_r) nu_r - D nu_r with C of seed eq. (3)
-    j_rhs = np.array([
-        [-p.d11, p.m22 * r - p.d12, p.m22 * v + 2.0 * p.m23 * r - p.d13],
-        [-p.m11 * r - p.d21, -p.d22, -p.m11 * u - p.d23],
-        [(p.m11 - p.m22) * v - p.m23 * r - p.d31, (p.m11 - p.m22) * u - p.d32,
-         -p.m23 * u - p.d33],
-    ])
-    m_inv = np.array([[p.i11, p.i12, p.i13], [p.i21, p.i22, p.i23], [p.i31, p.i32, p.i33]])
-    a[U:R + 1, U:R + 1] = m_inv @ j_rhs
-    return a
+    return _jacobian(tuple(float(v) for v in s[:6]), p)
+
+
+def _heun(s: np.ndarray, f: np.ndarray, dt_s: float, p: PlantConsts
+          ) -> tuple[tuple[float, ...], tuple[float, ...], np.ndarray]:
+    """(x at the start, x at the Euler predictor, the new state) of Heun's step."""
+    x = tuple(float(v) for v in s[:6])
+    inputs = (float(f[0]), float(f[1]), float(s[VX]), float(s[VY]))
+    k0 = derivative(0.0, x, inputs, p)
+    x1 = tuple(a + dt_s * b for a, b in zip(x, k0, strict=True))
+    k1 = derivative(0.0, x1, inputs, p)
+    h = 0.5 * dt_s
+    return x, x1, np.array([*(a + h * (b + c) for a, b, c in zip(x, k0, k1, strict=True)),
+                            inputs[2], inputs[3], float(s[BIAS])])
 
 
 def transition(s: np.ndarray, f: np.ndarray, dt_s: float, p: PlantConsts) -> np.ndarray:
     """The state one step dt_s later (Heun), as a new array."""
-    k0 = state_derivative(s, f, p)
-    k1 = state_derivative(s + dt_s * k0, f, p)
-    return s + 0.5 * dt_s * (k0 + k1)
+    return _heun(s, f, dt_s, p)[2]
 
 
 def transition_and_jacobian(
     s: np.ndarray, f: np.ndarray, dt_s: float, p: PlantConsts,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(transition(s), F): the new state and its exact Jacobian, sharing the stages."""
-    k0 = state_derivative(s, f, p)
-    s1 = s + dt_s * k0
-    k1 = state_derivative(s1, f, p)
-    a0, a1 = state_jacobian(s, p), state_jacobian(s1, p)
-    eye = np.eye(STATE_SIZE)
-    return s + 0.5 * dt_s * (k0 + k1), eye + 0.5 * dt_s * (a0 + a1 @ (eye + dt_s * a0))
+    x, x1, s_next = _heun(s, f, dt_s, p)
+    a0, a1 = _jacobian(x, p), _jacobian(x1, p)
+    return s_next, _EYE + (0.5 * dt_s) * (a0 + a1 + dt_s * (a1 @ a0))
