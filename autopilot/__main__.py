@@ -17,6 +17,7 @@ from pathlib import Path
 
 from autopilot.controller import diagonal_model
 from autopilot.log_files import LogDirectory
+from autopilot.navigation.tuning import tuning_for_profile
 from autopilot.node import AutopilotNode
 from autopilot.onboard_log import OnboardLog, flight_info
 from autopilot.param_file import ParamKeeper, StartValues, start_values
@@ -42,6 +43,7 @@ from wire.links import (
     parse_link,
 )
 from wire.modes import LAW_NAMES
+from wire.sensor_profile import load_sensor_profile
 from wire.shutdown import stop_requested_flag
 from wire.signing import Signing
 from wire.vehicle import load_vehicle_file
@@ -94,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--defaults", action="append", default=[], metavar="FILE[,FILE...]",
                    help="parameter defaults from .parm files (ArduPilot's, MAVProxy's param "
                         "save), in order, before the kept file (repeatable)")
+    p.add_argument("--sensors", default=None, metavar="PROFILE",
+                   help="the sensor profile the SITL simulates (its --sensors): the navigation "
+                        "filter's noise figures (docs/navigation.md)")
     p.add_argument("--log-dir", default=None, metavar="DIR",
                    help="where each armed flight's onboard log goes (default: the instance's "
                         "state directory, docs/recording.md)")
@@ -163,6 +168,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              api_links=[i for i, s in enumerate(setup.gcs) if s in setup.api],
                              system_id=setup.system_id, param_values=start.values,
                              keep_params=keeper.keep)
+        if args.sensors is not None:
+            node.navigation.retune(tuning_for_profile(load_sensor_profile(args.sensors)))
     except (WireError, ValueError) as exc:  # e.g. a value outside its parameter's range
         keeper.close()
         LOG.error(f"autopilot: {args.vehicle}: {exc}")

@@ -32,7 +32,7 @@ def test_the_laws_fly_on_an_estimate_within_its_sigmas() -> None:
     for _ in range(1000):  # 30 s
         loop.step()
     report = loop.h.node.navigation.report()
-    truth = loop.x
+    truth = loop.truth[-1]  # the state the last tick measured (loop.x is the step after)
     sd = np.sqrt(np.diag(report.P))
     err = report.s[:6] - truth
     err[PSI] = math.remainder(err[PSI], 2 * math.pi)

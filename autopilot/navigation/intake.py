@@ -75,6 +75,10 @@ class Navigation:
         """The SITL sends sensors (the filter runs), not its exact state."""
         return self.filter.started
 
+    def retune(self, tuning: NavTuning) -> None:
+        """A new tuning (the sensor profile's figures), from the next fusion on."""
+        self.filter.tuning = tuning
+
     def commanded(self, f: np.ndarray) -> None:
         """The force [N, N m] commanded for the step just answered: the plant applies it until
         the next step."""

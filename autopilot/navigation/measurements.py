@@ -87,4 +87,5 @@ def measurement(sample: SensorSample, s: np.ndarray, tuning: NavTuning) -> Measu
     innovation = z - h
     if kind == "heading":
         innovation[0] = wrap_pi(float(innovation[0]))
-    return Measurement(kind, innovation, H, np.diag(np.square(sd)))
+    return Measurement(kind, innovation, H, np.array([[sd[0] * sd[0], 0.0],
+                                                      [0.0, sd[1] * sd[1]]]))

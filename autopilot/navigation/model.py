@@ -27,6 +27,8 @@ STATE_NAMES = ("x_m", "y_m", "psi_rad", "u_r_m_s", "v_r_m_s", "r_rad_s", "V_x_m_
 
 
 _EYE = np.eye(STATE_SIZE)
+_A_TEMPLATE = np.zeros((STATE_SIZE, STATE_SIZE))
+_A_TEMPLATE[X, VX] = _A_TEMPLATE[Y, VY] = _A_TEMPLATE[PSI, R] = 1.0
 
 
 def state_derivative(s: np.ndarray, f: np.ndarray, p: PlantConsts) -> np.ndarray:
@@ -38,26 +40,25 @@ def state_derivative(s: np.ndarray, f: np.ndarray, p: PlantConsts) -> np.ndarray
 
 
 def _jacobian(x: tuple[float, ...], p: PlantConsts) -> np.ndarray:
-    """A at the plant state x = (x, y, psi, u, v, r), on plain floats (one array built): the
-    rows of d rhs / d (u, v, r), rhs = B f - C(nu_r) nu_r - D nu_r with C of seed eq. (3),
-    times M^-1."""
+    """A at the plant state x = (x, y, psi, u, v, r), on plain floats: the rows of
+    d rhs / d (u, v, r), rhs = B f - C(nu_r) nu_r - D nu_r with C of seed eq. (3), times M^-1."""
     psi, u, v, r = x[2], x[3], x[4], x[5]
     c, sn = cos_sin(psi)
     j11, j12, j13 = -p.d11, p.m22 * r - p.d12, p.m22 * v + 2.0 * p.m23 * r - p.d13
     j21, j22, j23 = -p.m11 * r - p.d21, -p.d22, -p.m11 * u - p.d23
     j31 = (p.m11 - p.m22) * v - p.m23 * r - p.d31
     j32, j33 = (p.m11 - p.m22) * u - p.d32, -p.m23 * u - p.d33
-    rows = []
-    for i1, i2, i3 in ((p.i11, p.i12, p.i13), (p.i21, p.i22, p.i23), (p.i31, p.i32, p.i33)):
-        rows.append([0.0, 0.0, 0.0, i1 * j11 + i2 * j21 + i3 * j31,
-                     i1 * j12 + i2 * j22 + i3 * j32, i1 * j13 + i2 * j23 + i3 * j33,
-                     0.0, 0.0, 0.0])
-    zero = [0.0] * STATE_SIZE
-    return np.array([
-        [0.0, 0.0, -sn * u - c * v, c, -sn, 0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, c * u - sn * v, sn, c, 0.0, 0.0, 1.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-        *rows, zero, zero, zero])
+    a = _A_TEMPLATE.copy()  # the constant entries; the rest written in below
+    a[X, PSI], a[X, U], a[X, V] = -sn * u - c * v, c, -sn
+    a[Y, PSI], a[Y, U], a[Y, V] = c * u - sn * v, sn, c
+    a[U:R + 1, U:R + 1] = (
+        (p.i11 * j11 + p.i12 * j21 + p.i13 * j31, p.i11 * j12 + p.i12 * j22 + p.i13 * j32,
+         p.i11 * j13 + p.i12 * j23 + p.i13 * j33),
+        (p.i21 * j11 + p.i22 * j21 + p.i23 * j31, p.i21 * j12 + p.i22 * j22 + p.i23 * j32,
+         p.i21 * j13 + p.i22 * j23 + p.i23 * j33),
+        (p.i31 * j11 + p.i32 * j21 + p.i33 * j31, p.i31 * j12 + p.i32 * j22 + p.i33 * j32,
+         p.i31 * j13 + p.i32 * j23 + p.i33 * j33))
+    return a
 
 
 def state_jacobian(s: np.ndarray, p: PlantConsts) -> np.ndarray:

@@ -6,17 +6,18 @@ variance it adds): accelerations on u_r, v_r, r (what the model gets wrong: forc
 unmodelled drag), and the random walks of the current and the gyro bias. Over a step dt the
 discrete covariance added is Q = diag(q) dt on those states (`process_noise`).
 Measurement noise: the AHRS's and the DVL's 1-sigma figures (the sensor profile's, when one is
-given); a position fix carries its own sigma.
+given: `tuning_for_profile`); a position fix carries its own sigma.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from autopilot.navigation.model import BIAS, PSI, STATE_SIZE, VX, VY, R, U, V, X, Y
+from wire.sensor_profile import SensorProfile
 
 
 @dataclass(frozen=True)
@@ -77,3 +78,33 @@ def start_state(eta: np.ndarray) -> np.ndarray:
     s = np.zeros(STATE_SIZE)
     s[X], s[Y], s[PSI] = eta[0], eta[1], eta[2]
     return s
+
+
+_SIGMA_FLOOR = 1e-9  # a profile may say a sigma is 0 (a perfect sensor); the filter needs R > 0
+
+
+def tuning_for_profile(profile: SensorProfile, base: NavTuning | None = None) -> NavTuning:
+    """`base` (the defaults) with the measurement noise of the profile's sensors, each sigma
+    times its noise_scale as the SITL draws it: the AHRS's heading (its constant bias, which the
+    filter does not estimate, added in quadrature) and yaw rate, the DVL's larger axis; the gyro
+    bias's random walk q as its density q^2 and its start value within the start sigma; the
+    history long enough for the fixes' and the DVL's latency, with a second to spare."""
+    base = NavTuning() if base is None else base
+    scale, changes = profile.noise_scale, {}
+    if profile.ahrs is not None:
+        a = profile.ahrs
+        changes.update(
+            sigma_yaw_rad=max(math.hypot(scale * a.heading_sigma_rad, a.heading_bias_rad),
+                              _SIGMA_FLOOR),
+            sigma_yaw_rate_rad_s=max(scale * a.yaw_rate_sigma_rad_s, _SIGMA_FLOOR),
+            q_gyro_bias_rad2_s3=a.gyro_bias_walk_rad_s_sqrt_s ** 2,
+            start_gyro_bias_sd_rad_s=max(base.start_gyro_bias_sd_rad_s,
+                                         abs(a.gyro_bias_rad_s)))
+    latencies = [0.0]
+    if profile.dvl is not None:
+        changes["sigma_dvl_m_s"] = scale * max(profile.dvl.sigma_u_m_s, profile.dvl.sigma_v_m_s)
+        latencies.append(profile.dvl.latency_s)
+    if profile.fix is not None:
+        latencies.append(profile.fix.latency_s)
+    changes["history_s"] = max(base.history_s, max(latencies) + 1.0)
+    return replace(base, **changes)

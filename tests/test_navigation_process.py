@@ -1,0 +1,77 @@
+"""The navigation filter in the real processes: `python -m sitl --sensors ropos-usbl` (an AHRS,
+a DVL, a USBL a second and a half late with outliers; no exact state) and `python -m autopilot
+--sensors ropos-usbl` fly the linear mission over UDP; the ground station records every step.
+The estimate the autopilot flew on (its QVTLM hand point) stays within a few of its own sigmas
+of the truth the SITL publishes (TRUTH), and the autopilot streams the estimate in ODOMETRY and
+ESTIMATOR_STATUS. The time bound is run_mission's own stall timeout, in simulated steps."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from groundstation.client import VehicleConnection
+from groundstation.missions import trajectory_items
+from groundstation.processes import sitl_and_autopilot
+from groundstation.recording import read_recording
+from groundstation.session import run_mission
+from wire.codec import MavlinkMessage, mavlink
+from wire.records import TRUTH
+from wire.vehicle import load_vehicle_file
+
+PROFILE = ["--sensors", "ropos-usbl"]
+LABELS = {"vehicle": "ropos", "trajectory": "linear", "controller": "qv"}
+
+
+def test_a_mission_flown_on_the_sitls_sensors(tmp_path: Path) -> None:
+    conn = VehicleConnection(("127.0.0.1", 0), {"truth": ("127.0.0.1", 0)})
+    truth: dict[int, dict[str, float]] = {}
+    heard: dict[str, MavlinkMessage] = {}
+    sd_at: dict[int, float] = {}  # step -> the position 1-sigma ESTIMATOR_STATUS reported
+
+    def on_truth(msg: MavlinkMessage) -> None:
+        if TRUTH.matches(msg):
+            record = TRUTH.decode(msg)
+            truth[round(record["step"])] = record
+
+    def on_vehicle(msg: MavlinkMessage) -> None:
+        if msg.get_type() in ("ODOMETRY", "ESTIMATOR_STATUS"):
+            heard[msg.get_type()] = msg
+        if msg.get_type() == "ESTIMATOR_STATUS":
+            sd_at[msg.time_usec // 30_000] = msg.pos_horiz_accuracy
+
+    conn.on_message(on_truth, "truth")
+    conn.on_message(on_vehicle)
+    try:
+        with sitl_and_autopilot("ropos", "qv", conn.port, conn.extra_port("truth"),
+                                sitl_args=PROFILE, autopilot_args=PROFILE):
+            summary = run_mission(conn, trajectory_items("linear"), tmp_path / "nav.rrd",
+                                  LABELS, with_truth=True)
+    finally:
+        conn.close()
+    assert summary["steps"] == summary["telemetry_samples"] == 4000
+    odo, est = heard["ODOMETRY"], heard["ESTIMATOR_STATUS"]
+    assert odo.estimator_type == mavlink.MAV_ESTIMATOR_TYPE_AUTOPILOT
+    assert odo.pose_covariance[0] > 0 and math.isnan(odo.pose_covariance[11])
+    assert est.flags & mavlink.ESTIMATOR_POS_HORIZ_ABS
+    data = read_recording(summary["rrd"])
+    hand_x, hand_y = data.scalars["state/hand/x"], data.scalars["state/hand/y"]
+    index = {int(k): i for i, k in enumerate(hand_x.step)}
+    l_m = load_vehicle_file("ropos").control.hand_point_l_m
+    # the steps ESTIMATOR_STATUS reported at (about one a wall second), after the first fixes
+    steps = [k for k in sorted(sd_at) if k in truth and k in index and k * 0.03 >= 10.0]
+    assert len(steps) >= 10
+    normalised = []
+    for k in steps:
+        x, y, psi = truth[k]["x_m"], truth[k]["y_m"], truth[k]["psi_rad"]
+        error = math.hypot(hand_x.values[index[k]] - (x + l_m * math.cos(psi)),
+                           hand_y.values[index[k]] - (y + l_m * math.sin(psi)))
+        normalised.append(error / sd_at[k])
+    # the hand point's error over the filter's own position sigma at the same step: two axes
+    # each within its sigma make an RMS of about sqrt(2); a few sigma at most
+    rms = float(np.sqrt(np.mean(np.square(normalised))))
+    assert rms < 2.5
+    assert max(normalised) < 5.0
+    assert max(sd_at[k] for k in steps) < 1.5  # better than one fix: the DVL and the model help
