@@ -24,7 +24,6 @@ import numpy as np
 from sitl.current import CurrentField, GaussMarkovParams
 from sitl.lockstep import AutopilotWatch, LockstepSimulator, Outgoing
 from sitl.plant import Plant, initial_state
-from sitl.sensors import SensorSuite
 from wire.cli import (
     floats,
     host_port,
@@ -40,7 +39,6 @@ from wire.faults import ENCODE, MESSAGE, RECEIVE, TIMESTAMP, FaultLog
 from wire.links import Address, LinkSpec, UdpLink, spin_for
 from wire.messages import dt_to_usec
 from wire.records import fault_counter_messages, rx_counter_messages
-from wire.sensor_profile import load_sensor_profile
 from wire.shutdown import StopFlag, stop_requested_flag
 from wire.signing import Signing, refusal_message
 from wire.spin_window import SpinWindow
@@ -83,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensors", default=None, metavar="PROFILE",
                    help="simulated sensors: a bundled profile name or a .toml file "
                         "(docs/sensors.md); without it the autopilot gets the exact state")
+    p.add_argument("--origin", type=floats(3, "--origin"), default=None, metavar="LAT,LON,ALT",
+                   help="local NED origin of the position fixes' lat/lon, as the autopilot's "
+                        "--origin (default: the same default)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--signing-key-file", default=None, metavar="PATH",
                    help="MAVLink 2 signing with the key in PATH (64 hex characters, mode 600; "
@@ -112,8 +113,13 @@ def _setup(args: argparse.Namespace) -> _Setup:
     field = CurrentField(args.current, gm, seed=args.seed)
     plant = Plant.from_vehicle(vehicle, args.integrator)
     dt_s = dt_us * 1e-6
-    sensors = (None if args.sensors is None
-               else SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed))
+    sensors = None
+    if args.sensors is not None:  # imported only then: without them the SITL is as it was
+        from sitl.sensors import SensorSuite
+        from wire.geo import GeoOrigin
+        from wire.sensor_profile import load_sensor_profile
+        origin = GeoOrigin() if args.origin is None else GeoOrigin(*args.origin)
+        sensors = SensorSuite(load_sensor_profile(args.sensors), dt_us, args.seed, origin)
 
     def current_at(k: int) -> np.ndarray:
         # the simulator asks once per step, in step order (a step is never recomputed)
@@ -287,7 +293,8 @@ class _Shell:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(
-        join_negative_values(sys.argv[1:] if argv is None else argv, ("--current", "--start")))
+        join_negative_values(sys.argv[1:] if argv is None else argv,
+                             ("--current", "--start", "--origin")))
     set_verbosity(LOG, args)
     LOG.debug(f"sitl: options {vars(args)}")
     if args.listen is None:

@@ -9,6 +9,8 @@ import hashlib
 import math
 import select
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -17,10 +19,11 @@ import pytest
 
 from sitl.__main__ import _setup, build_parser
 from sitl.sensors import SampleClock
-from tests.process_helpers import spawned, start_sitl
+from tests.process_helpers import ROOT, spawned, start_sitl
 from wire.codec import Codec, mavlink
+from wire.geo import GeoOrigin
 from wire.messages import actuator_message, decode_actuator
-from wire.sensor_messages import decode_sensor_tick, is_dvl_odometry
+from wire.sensor_messages import decode_fix, decode_sensor_tick, is_dvl_odometry
 from wire.sensor_profile import with_value
 
 DT_US = 30_000
@@ -92,7 +95,8 @@ def test_a_sitl_with_sensors_sends_them_at_their_rates_on_a_real_socket(tmp_path
     profile = write_profile(tmp_path / "exact.toml")
     with spawned() as spawn:
         sitl, port = start_sitl(spawn, "--sensors", str(profile), "--max-steps", str(steps))
-        ticks, heading_steps, dvl_times, fix_times = play_autopilot(sitl, port)
+        ticks, heading_steps, dvl_times, fix_arrivals = play_autopilot(sitl, port)
+    fix_times = set(fix_arrivals)
     # the tick every step 0 .. steps (the last one sent before it stops)
     assert ticks == set(range(steps + 1))
     expected = {name: [k for k in range(steps + 1) if SampleClock.of(rate, DT_US).due(k)]
@@ -103,13 +107,17 @@ def test_a_sitl_with_sensors_sends_them_at_their_rates_on_a_real_socket(tmp_path
     assert dvl_times == {k * DT_US for k in expected["dvl"]}
     late = 50  # 1.5 s / 0.03 s
     assert fix_times == {k * DT_US for k in expected["fix"] if k + late <= steps}
+    # each fix came with the tick of the step it was measured at plus the latency
+    assert {t // DT_US + late for t in fix_times} == set(fix_arrivals.values())
+    assert all(step - t // DT_US == late for t, step in fix_arrivals.items())
 
 
-def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
+def play_autopilot(sitl, port: int) -> tuple[set, set, set, dict]:
     """A bare client on a real UDP socket: it greets the SITL, answers every HIL_SENSOR tick
     with an armed HIL_ACTUATOR_CONTROLS of that time, and collects what came until the SITL
-    exits after its --max-steps. Each sample's step is taken as sent (its time) or, for the AHRS,
-    the tick's step."""
+    exits after its --max-steps: the ticks' steps, the steps with an AHRS sample, the DVL
+    samples' times, and each fix's time with the step it arrived in (a step's samples come
+    before its tick: the step after the last tick heard)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     codec, addr = Codec(1, 1), ("127.0.0.1", port)
@@ -118,7 +126,8 @@ def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
     ticks: set[int] = set()
     heading_steps: set[int] = set()
     dvl_times: set[int] = set()
-    fix_times: set[int] = set()
+    fix_arrivals: dict[int, int] = {}
+    last_tick = -1
     deadline = time.monotonic() + 300.0  # a failure bound only: the run ends when the SITL exits
     while sitl.poll() is None and time.monotonic() < deadline:
         if not select.select([sock], [], [], 0.5)[0]:
@@ -128,6 +137,7 @@ def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
             if kind == "HIL_SENSOR":
                 tick = decode_sensor_tick(msg)
                 ticks.add(tick.time_usec // DT_US)
+                last_tick = max(last_tick, tick.time_usec // DT_US)
                 if tick.heading is not None:
                     heading_steps.add(tick.time_usec // DT_US)
                 sock.sendto(codec.encode(actuator_message(
@@ -136,10 +146,10 @@ def play_autopilot(sitl, port: int) -> tuple[set, set, set, set]:
                 assert is_dvl_odometry(msg), "an exact state went out with sensors on"
                 dvl_times.add(msg.time_usec)
             elif kind == "GPS_INPUT":
-                fix_times.add(msg.time_usec)
+                fix_arrivals.setdefault(msg.time_usec, last_tick + 1)
     sock.close()
     assert sitl.poll() == 0, "the SITL did not stop after --max-steps"
-    return ticks, heading_steps, dvl_times, fix_times
+    return ticks, heading_steps, dvl_times, fix_arrivals
 
 
 def test_a_sensor_failed_while_running_goes_silent_from_the_next_step() -> None:
@@ -159,3 +169,39 @@ def test_a_sensor_failed_while_running_goes_silent_from_the_next_step() -> None:
     # 46 measured at steps 0 .. 300 (floor(300 dt 5 Hz) + 1); 2 % lost: fewer than 30 kept has
     # a binomial probability under 1e-20
     assert dvl_before >= 30 and dvl_after == 0
+
+
+def test_a_sitl_without_sensors_imports_none_of_them() -> None:
+    code = ("import sys, sitl.__main__ as m; m._setup(m.build_parser().parse_args([])); "
+            "print(sorted(n for n in sys.modules if 'sensor' in n))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_the_fixes_are_placed_by_the_origin_given_as_the_autopilot_is_given_it() -> None:
+    origin = GeoOrigin(-33.9, 151.2, 0.0)
+    sim = _setup(build_parser().parse_args(["--speed", "0", "--sensors", "ropos-usbl",
+                                            "--origin=-33.9,151.2,0"])).sim
+    assert sim.sensors.origin == origin
+    sim.sensors.set_profile(with_value(sim.sensors.profile, "fix.outlier_probability", 0.0))
+    out, fixes = sim.start(0.0), []
+    while not fixes:
+        fixes = [m for m in out.to_autopilot if m.get_type() == "GPS_INPUT"]
+        out = sim.on_command(decode_actuator(actuator_message(
+            sim.time_usec, np.array([0.0, 0.0]), True)), 0.0)
+    # at rest at the start (-2, 6) m: a miss beyond 5 sigma = 7.5 m has probability
+    # exp(-25 / 2) = 4e-6 (the distance of a 2-D normal error is Rayleigh)
+    fix = decode_fix(fixes[0], origin)
+    assert math.hypot(fix.north_m + 2.0, fix.east_m - 6.0) < 7.5
+    assert abs(fixes[0].lat / 1e7 - (-33.9)) < 1e-3 and abs(fixes[0].lon / 1e7 - 151.2) < 1e-3
+
+
+def test_a_bad_profile_stops_the_sitl_before_it_listens(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\ndescription = "x"\n[fix]\nrate_hz = 1.0\nsigma_m = -1.0\n')
+    done = subprocess.run([sys.executable, "-m", "sitl", "--sensors", str(bad), "--listen",
+                           "127.0.0.1:0"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 2
+    assert f"sitl: {bad}: fix.sigma_m = -1 outside (0, 10000]" in done.stderr
+    assert "listening" not in done.stderr
