@@ -66,6 +66,7 @@ PARAM_NAMES = (
     "CTRL_TYPE", "CTRL_KV_X", "CTRL_KP_X", "CTRL_KI_X", "CTRL_KV_Y", "CTRL_KP_Y", "CTRL_KI_Y",
     "CTRL_HAND_L", "CTRL_SF", "CTRL_EQ42", "CTRL_AW", "LIM_SURGE_N", "LIM_YAW_NM", "WP_SPEED",
     "FS_SITL_TMO", "FS_GCS_ENABLE", "FS_GCS_TMO", "SYSID_MYGCS", "MIS_DIST_1WP", "GUID_TIMEOUT",
+    "NAV_POS_SD_MAX", "NAV_FS_ACTION",
 )
 """The node's parameters (test_fuzz_node checks this against its table)."""
 RECORD_NAMES = ("QVTLM", "TRUTH", DT_NAME, SPEED_NAME, *FULL_SCALE_NAMES, FAULT_NAME,

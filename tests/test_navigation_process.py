@@ -8,6 +8,7 @@ ESTIMATOR_STATUS. The time bound is run_mission's own stall timeout, in simulate
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,12 +18,14 @@ from groundstation.missions import trajectory_items
 from groundstation.processes import sitl_and_autopilot
 from groundstation.recording import read_recording
 from groundstation.session import run_mission
+from tests.process_helpers import ROOT, spawned, start_autopilot, start_sitl
 from wire.codec import MavlinkMessage, mavlink
 from wire.records import TRUTH
 from wire.vehicle import load_vehicle_file
 
 PROFILE = ["--sensors", "ropos-usbl"]
 LABELS = {"vehicle": "ropos", "trajectory": "linear", "controller": "qv"}
+MANUAL = 19  # ArduSub's custom_mode number
 
 
 def test_a_mission_flown_on_the_sitls_sensors(tmp_path: Path) -> None:
@@ -75,3 +78,46 @@ def test_a_mission_flown_on_the_sitls_sensors(tmp_path: Path) -> None:
     assert rms < 2.5
     assert max(normalised) < 5.0
     assert max(sd_at[k] for k in steps) < 1.5  # better than one fix: the DVL and the model help
+
+
+def test_the_navigation_failsafe_stops_the_vehicle_when_the_fixes_stop(tmp_path: Path) -> None:
+    """The real processes on a ROPOS profile whose DVL has failed and whose fixes stop at 30 s
+    (an outage to the end): armed in MANUAL at rest, the filter coasts on the model and the
+    AHRS, its position sigma grows past NAV_POS_SD_MAX, and the autopilot says so and disarms
+    (NAV_FS_ACTION 1, the default); ESTIMATOR_STATUS stops claiming an absolute position.
+    Sans-IO over the plant with these figures (tests/navigation_loop.py) the sigma is 0.63 m at
+    30 s with fixes and no DVL, and grows by about 0.04 m/s once they stop: the bound of 1 m is
+    passed about 10 s (330 steps) into the outage, some 1400 steps from the start."""
+    text = (ROOT / "wire" / "sensor_profiles" / "ropos-usbl.toml").read_text()
+    text = text.replace("dropout_probability = 0.02", "dropout_probability = 0.02\nfailed = true")
+    text = text.replace("outages_s = []", "outages_s = [[30.0, 1.0e6]]")
+    profile = tmp_path / "outage.toml"
+    profile.write_text(text)
+    conn = VehicleConnection(("127.0.0.1", 0))
+    with spawned() as spawn:
+        try:
+            _, port = start_sitl(spawn, "--sensors", str(profile))
+            start_autopilot(spawn, port, conn.port, conn.port, "--sensors", str(profile))
+            conn.wait_vehicle()
+            assert conn.set_param("NAV_POS_SD_MAX", 1.0) == 1.0
+            conn.set_mode(MANUAL)
+            conn.arm(True)
+
+            def said() -> list[str]:
+                return [t for t in conn.statustexts if t.startswith("Navigation:")]
+
+            # about 1400 steps at --speed 0: 120 s allows 12 steps/s, a tenth of what this
+            # machine did under load 10 (docs/navigation.md)
+            conn.wait_for(lambda m: bool(said()), 120.0, "the navigation failsafe's text")
+            (line,) = said()
+            assert re.fullmatch(r"Navigation: position sd 1\.0\d m over NAV_POS_SD_MAX 1 m: "
+                                r"disarmed", line), line
+            conn.wait_for(lambda m: m.get_type() == "HEARTBEAT"
+                          and not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 10.0,
+                          "a disarmed HEARTBEAT")
+            status = conn.wait_for(lambda m: m.get_type() == "ESTIMATOR_STATUS", 10.0,
+                                   "ESTIMATOR_STATUS")
+            assert status.pos_horiz_accuracy > 1.0
+            assert not status.flags & mavlink.ESTIMATOR_POS_HORIZ_ABS
+        finally:
+            conn.close()
