@@ -127,8 +127,7 @@ class AutopilotNode:
         if dt_us != self.dt_us:
             self.dt_us = dt_us
             self._restart_control()
-            self.commander.mission = None
-            self.commander.motion = None  # timed in the old steps
+            self.commander.mission = self.commander.motion = None  # timed in the old steps
 
     # --- incoming ----------------------------------------------------------------------------
 
