@@ -50,6 +50,11 @@ def test_a_mission_flown_on_the_sitls_sensors(tmp_path: Path) -> None:
     try:
         with sitl_and_autopilot("ropos", "qv", conn.port, conn.extra_port("truth"),
                                 sitl_args=PROFILE, autopilot_args=PROFILE):
+            conn.wait_vehicle()
+            # ESTIMATOR_STATUS at the streams' fastest (10 ms of wall time) on this link: a
+            # 4000-step run at --speed 0 lasts seconds, so at least a few hundred reports
+            conn.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                         mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 10_000)
             summary = run_mission(conn, trajectory_items("linear"), tmp_path / "nav.rrd",
                                   LABELS, with_truth=True)
     finally:
@@ -63,9 +68,9 @@ def test_a_mission_flown_on_the_sitls_sensors(tmp_path: Path) -> None:
     hand_x, hand_y = data.scalars["state/hand/x"], data.scalars["state/hand/y"]
     index = {int(k): i for i, k in enumerate(hand_x.step)}
     l_m = load_vehicle_file("ropos").control.hand_point_l_m
-    # the steps ESTIMATOR_STATUS reported at (about one a wall second), after the first fixes
+    # the steps ESTIMATOR_STATUS reported at, after the first fixes
     steps = [k for k in sorted(sd_at) if k in truth and k in index and k * 0.03 >= 10.0]
-    assert len(steps) >= 10
+    assert len(steps) >= 50
     normalised = []
     for k in steps:
         x, y, psi = truth[k]["x_m"], truth[k]["y_m"], truth[k]["psi_rad"]
