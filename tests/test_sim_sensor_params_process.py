@@ -12,6 +12,8 @@
    `param set SIM_DVL_FAIL 1` is answered by the SITL's text relayed, its value read back. The
    autopilot is never armed, so the SITL's clock stands at step 0 (sitl/lockstep.py), whose
    samples went out: the change is measured from step 1.
+3. The autopilot's reaction, with its navigation filter on the SITL's sensors: SIM_DVL_FAIL and
+   SIM_FIX_FAIL set while armed make the filter coast until the navigation failsafe disarms.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from groundstation.client import VehicleConnection
 from tests.process_helpers import spawned, start_autopilot, start_sitl
 from tests.test_mavproxy_params import SPECS, fetched, mavproxy_console
 from tests.test_sensors_lockstep import write_profile
@@ -40,6 +43,7 @@ STEPS = 300
 SET_AT = 100  # the set goes before the command answering this step's tick
 N_THRUSTERS = 4 * 2 + 1  # lag, rate, deadband, efficiency per channel; the stuck mask
 N_SENSORS = 10  # docs/sensors.md's table
+MANUAL = 19  # ArduSub's custom_mode number
 
 
 class Heard:
@@ -117,3 +121,63 @@ def test_mavproxy_sets_sim_dvl_fail_through_the_autopilot(tmp_path: Path) -> Non
             "AP: PARAM_SET SIM_FIX_DROP refused: 1 means the sensor never works: set its "
             "SIM_*_FAIL"))
         assert fetched(console, "SIM_FIX_DROP") == 0.05  # unchanged
+
+
+def test_the_dvl_and_fixes_failed_while_armed_trip_the_navigation_failsafe() -> None:
+    """3. The reaction: the SITL and the autopilot both on ropos-usbl (the autopilot's filter
+    on the SITL's sensors), armed in MANUAL at rest. For 400 steps (12 s, a dozen fixes) the
+    filter's position sigma, once under NAV_POS_SD_MAX = 1 m after the first fixes, stays under
+    it and nothing is said; then
+    SIM_DVL_FAIL 1 and SIM_FIX_FAIL 1 are set through the autopilot, the filter coasts on the
+    model and the AHRS, and the navigation failsafe disarms (tests/test_navigation_process.py's
+    text) only after the step the SITL names. Its time bound: the sigma grows by about 0.04 m/s
+    without fixes or DVL (tests/test_navigation_process.py, from tests/navigation_loop.py), so
+    from under 1 m it passes 1 m within some 25 s (830 steps) of coasting; 1300 steps in 150 s
+    needs 9 steps/s, a tenth of what docs/navigation.md measured under load 10."""
+    conn = VehicleConnection(("127.0.0.1", 0))
+    sd_at: dict[int, float] = {}
+
+    def on_vehicle(msg) -> None:
+        if msg.get_type() == "ESTIMATOR_STATUS":
+            sd_at[msg.time_usec // DT_US] = msg.pos_horiz_accuracy
+
+    def said(prefix: str) -> list[str]:
+        return [t for t in conn.statustexts if t.startswith(prefix)]
+
+    conn.on_message(on_vehicle)
+    with spawned() as spawn:
+        try:
+            _, port = start_sitl(spawn, "--sensors", "ropos-usbl")
+            start_autopilot(spawn, port, conn.port, conn.port, "--sensors", "ropos-usbl")
+            conn.wait_vehicle()
+            conn.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                         mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 10_000)
+            assert conn.set_param("NAV_POS_SD_MAX", 1.0) == 1.0
+            conn.set_mode(MANUAL)
+            conn.arm(True)
+            conn.wait_for(lambda m: bool(sd_at) and max(sd_at) >= 400, 150.0, "400 steps")
+            assert said("Navigation:") == []
+            assert conn.set_param("SIM_DVL_FAIL", 1.0) == 1.0
+            assert conn.set_param("SIM_FIX_FAIL", 1.0) == 1.0
+            conn.wait_for(lambda m: bool(said("Navigation:")), 150.0, "the failsafe's text")
+            (line,) = said("Navigation:")
+            assert re.fullmatch(r"Navigation: position sd 1\.0\d m over NAV_POS_SD_MAX 1 m: "
+                                r"disarmed", line), line
+        finally:
+            conn.close()
+    steps = {}
+    for name in ("SIM_DVL_FAIL", "SIM_FIX_FAIL"):
+        (text,) = said(f"SITL: {name}")
+        match = re.fullmatch(rf"SITL: {name} = 1 from step (\d+)", text)
+        assert match, text
+        steps[name] = int(match.group(1))
+    failed_from = max(steps.values())
+    assert failed_from >= 400
+    # the estimate good (the failsafe's precondition, docs/navigation.md) once the first fixes
+    # came, and good from then until the set
+    good_from = min(k for k, sd in sd_at.items() if sd < 1.0)
+    before = [sd for k, sd in sd_at.items() if good_from <= k < steps["SIM_DVL_FAIL"]]
+    # a report every 10 ms of wall time: the 200 steps or more from good_from to the set last
+    # at least 60 ms at docs/performance.md's 0.3 ms a step, so 6 reports at the least
+    assert good_from < 200 and len(before) >= 5 and max(before) < 1.0
+    assert max(sd_at.values()) > 1.0 and max(sd_at) > failed_from
