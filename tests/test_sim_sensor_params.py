@@ -12,14 +12,18 @@ import math
 import tomllib
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
+from sitl.__main__ import _setup, build_parser
 from sitl.sensors import SensorSuite
 from sitl.sim_param_server import SimParams
 from tests.mavlink_helpers import joined_statustexts, param_set
 from tests.test_sim_params import AUTOPILOT_IDS, ROPOS, SITL_IDS, World, through
-from wire.codec import decode_char_field, mavlink
+from wire.codec import Codec, decode_char_field, mavlink
+from wire.messages import actuator_message, decode_actuator
 from wire.params import PARAM_ID_LEN, ParamRejected
+from wire.sensor_messages import is_dvl_odometry
 from wire.sensor_profile import PROFILE_DIR, SensorProfile, load_sensor_profile
 from wire.sensor_sim_params import SENSOR_KNOBS, profile_after_set, sensor_param_specs
 from wire.sim_params import SITL_COMPONENT_ID, sim_param_specs
@@ -193,3 +197,43 @@ def test_a_sitl_restarted_without_sensors_shrinks_the_list_again() -> None:
         "SITL: SIM_THR_EFF_U = 0.5 from step 0"]  # its PARAM_VALUE's count is the thrusters'
     listed, _ = world.gcs(mavlink.MAVLink_param_request_list_message(1, 1))
     assert len(listed) == len(world.node.params) + N_THRUSTERS
+
+
+def drive_with_set(sets: dict[int, tuple[str, float]],
+                   steps: int = 300) -> list[list[tuple[bool, bytes]]]:
+    """The SITL as `python -m sitl --sensors ropos-usbl` builds it, each step's messages to the
+    autopilot as (a DVL sample?, its bytes, framed alone: sequence 0, so that a message left
+    out shifts no other's bytes), a SIM_* PARAM_SET handled between steps as the process does
+    (once step k's samples are out, before its command): sets = {k: (name, value)}."""
+    setup = _setup(build_parser().parse_args(["--speed", "0", "--sensors", "ropos-usbl"]))
+    sim = setup.sim
+    out, per_step = sim.start(0.0), []
+    for k in range(steps):
+        per_step.append([(is_dvl_odometry(m), Codec(*SITL_IDS).encode(m))
+                         for m in out.to_autopilot])
+        if k in sets:
+            name, value = sets[k]
+            (msg,) = through([mavlink.MAVLink_param_set_message(
+                1, SITL_COMPONENT_ID, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)],
+                AUTOPILOT_IDS, SITL_IDS)
+            answer = setup.sim_params.handle(msg, sim.k)
+            assert answer.said == [f"SITL: {name} = {value:g} from step {k + 1}"]
+        u = np.array([0.6 * np.sin(0.05 * k), 0.3 * np.cos(0.03 * k)])
+        out = sim.on_command(decode_actuator(actuator_message(sim.time_usec, u, True)), 0.0)
+    return per_step
+
+
+def test_the_same_sets_at_the_same_steps_give_the_same_bytes_and_only_from_their_step() -> None:
+    clean = drive_with_set({})
+    noisy = drive_with_set({150: ("SIM_SNS_NOISE", 2.0)})
+    assert noisy == drive_with_set({150: ("SIM_SNS_NOISE", 2.0)})  # deterministic
+    assert noisy[:151] == clean[:151]  # measured from step 151 on
+    assert noisy[151:] != clean[151:]
+    # a DVL failure leaves every other sensor's draws as in the clean run: the AHRS (in the
+    # HIL_SENSOR tick, each step's last message) and the fixes byte for byte
+    no_dvl = drive_with_set({150: ("SIM_DVL_FAIL", 1.0)})
+    assert any(dvl for step in clean[151:] for dvl, _ in step)
+    assert not any(dvl for step in no_dvl[151:] for dvl, _ in step)
+    assert no_dvl[:151] == clean[:151]
+    assert [[m for dvl, m in step if not dvl] for step in no_dvl] == [
+        [m for dvl, m in step if not dvl] for step in clean]
