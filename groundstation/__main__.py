@@ -6,6 +6,8 @@
   report FILE.rrd [FILE.rrd ...] read recordings back and print the same summary (side by side)
   demo [--out FILE.rrd]          start SITL + autopilot, run the ROPOS sine mission with QV
   run M1 M2 ... --instance N     several vehicles at once (instances N, N+1, ...), one file
+  record --out FILE.rrd          record a flight another ground station flies (MAVProxy, QGC),
+                                 arm to disarm, sending nothing that changes the vehicle
   demo --vehicles N              N SITL + autopilot pairs at once, one file (also --fleet)
   paper [--out-dir DIR]          the seed's eight scenarios, with the paper's values beside ours
   sweep SPEC.toml --out-dir DIR  a grid or Monte Carlo sweep (docs/sweeps.md): runs
@@ -55,7 +57,6 @@ from wire.signing import Signing
 
 if TYPE_CHECKING:
     from groundstation.client import VehicleConnection
-    from groundstation.recording import RecordingData
 
 LOG = process_logger("groundstation")
 
@@ -105,6 +106,16 @@ def build_parser() -> argparse.ArgumentParser:
                           "mission")
     run.add_argument("--connect", **connect)
     run.add_argument("--signing-key-file", **signing)
+    rec = sub.add_parser("record", help="record a flight another ground station flies")
+    rec.add_argument("--out", required=True, type=Path)
+    rec.add_argument("--json", action="store_true")
+    rec.add_argument("--listen", **listen)
+    rec.add_argument("--instance", **instance)
+    rec.add_argument("--vehicle", default="unknown", help="the vehicle's label in the summary")
+    rec.add_argument("--max-seconds", type=float, default=None, metavar="S",
+                     help="stop after S seconds of wall time, the recording complete up to there")
+    rec.add_argument("--connect", **connect)
+    rec.add_argument("--signing-key-file", **signing)
     rep = sub.add_parser("report", help="summaries of recordings")
     rep.add_argument("files", nargs="+", type=Path)
     rep.add_argument("--json", action="store_true")
@@ -167,44 +178,6 @@ def _print(summaries: list[dict[str, object]], as_json: bool, single: bool) -> N
         print(json.dumps(summaries[0] if single else summaries, indent=2))
     else:
         print(format_table(summaries))
-
-
-def report(paths: Sequence[Path]) -> list[dict[str, object]]:
-    """The summary of each recording, and of each vehicle of a fleet's recording."""
-    from groundstation.client import GroundStationError
-    from groundstation.recording import read_recording
-
-    out = []
-    for path in paths:
-        try:
-            whole = read_recording(path)
-        except (RuntimeError, ValueError) as exc:
-            raise GroundStationError(f"{path}: not a readable Rerun recording: {exc}") from exc
-        parts = [whole] if whole.run_info or not whole.vehicle_trees else [
-            whole.vehicle(tree) for tree in whole.vehicle_trees]
-        out += [_summary_of(data, path) for data in parts]
-    return out
-
-
-def _summary_of(data: RecordingData, path: Path) -> dict[str, object]:
-    from analysis.summary import INPUTS, summarize
-    from groundstation.client import GroundStationError
-    from groundstation.recording import MissingSignalsError
-    from groundstation.recording import signal as table_signal
-
-    info = dict(data.run_info)
-    if not info:
-        raise GroundStationError(f"{path}: no run/info in the recording (not ours?)")
-    try:
-        series = data.values_of([table_signal(p) for p in INPUTS])
-    except MissingSignalsError as exc:
-        raise GroundStationError(f"{path}: {exc}") from None
-    steps = data.scalars[INPUTS[0]].step
-    t_s = (steps - steps[0]) * float(info["dt_s"])
-    info["rrd"] = str(path)
-    # the mission's step count as recorded (lost samples are gaps), else what is there
-    info["steps"] = int(info.get("steps") or len(steps))
-    return summarize(info, t_s, series)
 
 
 def demo(out: Path, live_url: str | None = None,
@@ -299,6 +272,18 @@ def run_one(args: argparse.Namespace, signing: Signing | None) -> dict[str, obje
         conn.close()
 
 
+def record(args: argparse.Namespace, signing: Signing | None) -> dict[str, object]:
+    """`record`: the vehicle heard on --listen (or its instance's port), watched."""
+    from groundstation.observer import record_flight
+
+    conn = _listening(args, signing)
+    try:
+        return record_flight(conn, args.out, vehicle=args.vehicle, max_seconds=args.max_seconds,
+                             live_url=args.connect)
+    finally:
+        conn.close()
+
+
 def run_command(args: argparse.Namespace, signing: Signing | None) -> None:
     """One command, its output printed (each imports what it needs)."""
     if args.command == "upload":
@@ -315,7 +300,11 @@ def run_command(args: argparse.Namespace, signing: Signing | None) -> None:
                          live_url=args.connect), args.json, single=False)
     elif args.command == "run":
         _print([run_one(args, signing)], args.json, single=True)
+    elif args.command == "record":
+        _print([record(args, signing)], args.json, single=True)
     elif args.command == "report":
+        from groundstation.report import report
+
         summaries = report(args.files)  # a fleet's file: one per vehicle
         _print(summaries, args.json, single=len(summaries) == 1)
     elif args.command == "demo" and (args.fleet or args.vehicles != 1):

@@ -9,6 +9,10 @@ that cannot fly on or one lost (`FlightWatch`). Whatever ends the run early (a s
 a vehicle or its SITL lost, a refused command), every vehicle still flying is disarmed on the
 way out when it can still hear, and the recording is closed complete.
 
+The upload, the arming and the disarming are the member's pilot's (`groundstation.pilot`): this
+ground station's (`Flying`, the default), or another's, whose flight this one only records
+(`groundstation.observer.Watching`: nothing sent that changes the vehicle, arm to disarm).
+
 Where the rows go is the caller's (`RunRecording`): a single vehicle's own file
 (`groundstation.session`), or one tree per vehicle of a fleet's file (`groundstation.fleet`).
 """
@@ -17,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -25,20 +29,19 @@ import numpy as np
 
 from groundstation.client import GroundStationError, VehicleConnection, poll_connections
 from groundstation.interrupts import RunInterrupted, interruptible, uninterrupted
-from groundstation.mission_run import MissionRun, planned_steps
+from groundstation.mission_run import MissionRun
+from groundstation.pilot import Flying, Pilot
 from groundstation.recording import Recorder
 from wire.codec import mavlink
 from wire.console_log import process_logger
 from wire.messages import DT_NAME
 from wire.mission_items import MissionItem
-from wire.modes import MODE_AUTO
-from wire.planner import MissionPlan, plan_mission
+from wire.planner import MissionPlan
 from wire.recording.signal_table import DESIRED_PATH_PATH, vehicle_tree
 from wire.records import MODEL_CONSTANT_NAMES
 
 LOG = process_logger("groundstation")
 
-_DISARM_TIMEOUT_S = 0.5  # per try, on the way out: an unanswered vehicle must not hold us long
 VEHICLE_LOST_S = 3.0  # nothing from the vehicle (HEARTBEAT is 1 Hz) this long: it is gone
 _POLL_S = 0.05  # the longest the loop waits for the vehicles before it looks again
 _PROGRESS_EVERY_S = 1.0
@@ -54,12 +57,14 @@ class VehicleCriticalError(GroundStationError):
 
 @dataclass(frozen=True)
 class FleetMember:
-    """One vehicle of a run: its connection, its mission, its labels in the summary."""
+    """One vehicle of a run: its connection, its mission, its labels in the summary, who
+    flies it."""
 
     conn: VehicleConnection
     items: list[MissionItem]
     labels: dict[str, str]
     with_truth: bool = False
+    pilot: Pilot = field(default_factory=Flying)
 
 
 @dataclass
@@ -112,29 +117,29 @@ Progress = Callable[[Sequence[Flight]], bool]
 
 def prepare_flight(member: FleetMember, out_path: Path) -> Flight:
     """Everything before the arming: the vehicle's settings learnt, the per-step telemetry
-    asked for, the mission uploaded; the run that will record it, its plan and its run/info."""
-    conn = member.conn
-    conn.wait_vehicle()
-    run = MissionRun(member.with_truth)
+    asked for, the mission uploaded (by its pilot); the run that will record it, its plan and
+    its run/info."""
+    conn, pilot = member.conn, member.pilot
+    pilot.wait_vehicle(conn)
+    run = MissionRun(member.with_truth, pilot.bounds())
     conn.on_message(run.on_vehicle)
     conn.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
     if member.with_truth:
         conn.on_message(run.on_truth, "truth")
     facts = run.facts
     try:
-        conn.wait_for(lambda m: facts.known, 10.0,
-                      "the model constants (NAMED_VALUE_FLOAT QV_*, NAMED_VALUE_INT DT_US) "
-                      "and GPS_GLOBAL_ORIGIN")
+        if not facts.known:  # they may have come with the answer to the request
+            conn.wait_for(lambda m: facts.known, 10.0,
+                          "the model constants (NAMED_VALUE_FLOAT QV_*, NAMED_VALUE_INT DT_US) "
+                          "and GPS_GLOBAL_ORIGIN")
         assert facts.origin is not None
         wp_speed = conn.read_param("WP_SPEED")
         conn.request_step_telemetry()
-        conn.upload(member.items)
+        plan = pilot.prepare(member, run, wp_speed)
     except BaseException:
         stop_listening(conn, run)
         raise
-    plan = plan_mission(member.items, facts.origin, wp_speed)
     dt_s = facts.constants[DT_NAME] * 1e-6
-    run.bounds.mission_steps = planned_steps(plan, round(facts.constants[DT_NAME]))
     n1, n2, n3, y23, yinv = (facts.constants[name] for name in MODEL_CONSTANT_NAMES)
     info: dict[str, object] = {
         **member.labels, "dt_s": dt_s, "N": [n1, n2, n3], "Y23": y23, "Yinv_norm": yinv,
@@ -203,8 +208,9 @@ def fly(flights: Sequence[Flight], open_recording: Callable[[Sequence[Flight]], 
             start_recording(flight.recorder, flight.info, flight.plan)
         for flight in flights:
             current = flight
-            arm_for_mission(flight.conn, flight.run)
-            flight.watch = FlightWatch(flight.run, stall_timeout_s)
+            flight.member.pilot.take_off(flight)
+            flight.watch = FlightWatch(flight.run, stall_timeout_s,
+                                       flight.member.pilot.steps_from_take_off)
         current = None
         next_progress = 0.0
         while not all(f.finished for f in flights):
@@ -234,7 +240,7 @@ def _serve(flight: Flight, wall_start: float) -> None:
     """What has come is recorded; a complete mission lands, any other is watched."""
     assert flight.recorder is not None and flight.watch is not None
     flight.run.commit(flight.recorder, float(flight.info["dt_s"]))
-    if flight.run.done:
+    if flight.run.done or flight.member.pilot.serve(flight):
         _land(flight, wall_start)
     else:
         flight.watch.check(flight.conn)
@@ -254,7 +260,7 @@ def _on_the_way_out(exc: BaseException, flights: Sequence[Flight], current: Flig
         stop_listening(flight.conn, flight.run)
     for flight in flying:
         if not (flight is current and isinstance(exc, VehicleLostError)):
-            _disarm_on_the_way_out(flight.conn)
+            flight.member.pilot.abandon(flight.conn)
     if isinstance(exc, GroundStationError):
         where = "" if current is None or not current.tree else f"{current.tree}: "
         kept = "" if recording is None else f"; {recording.path} is complete up to there"
@@ -263,9 +269,10 @@ def _on_the_way_out(exc: BaseException, flights: Sequence[Flight], current: Flig
 
 
 def _land(flight: Flight, wall_start: float) -> None:
-    """The mission is complete and recorded: disarm, and close the vehicle's recording."""
+    """The flight is over and recorded: its pilot lands it (this one's disarms), and the
+    vehicle's recording is closed."""
     flight.wall_time_s = time.monotonic() - wall_start
-    flight.conn.arm(False)
+    flight.member.pilot.land(flight)
     with uninterrupted():
         stop_listening(flight.conn, flight.run)
         finish_recording(flight, wall_start)
@@ -276,36 +283,34 @@ def start_recording(recorder: Recorder, info: dict[str, object],
                     plan: MissionPlan | None) -> None:
     """What a recording holds before its first step: run/info and the desired path."""
     recorder.log_run_info(info)
-    if plan is not None and plan.spline is not None:
-        dt_s, duration_s = float(info["dt_s"]), plan.duration_s
+    if plan is not None:
+        log_desired_path(recorder, plan, float(info["dt_s"]))
+
+
+def log_desired_path(recorder: Recorder, plan: MissionPlan, dt_s: float) -> None:
+    """The plan's path of the hand point, a point every ten control steps."""
+    if plan.spline is not None:
+        duration_s = plan.duration_s
         ts = np.linspace(0.0, duration_s, max(2, int(duration_s / dt_s) // 10))
         recorder.log_static_path(DESIRED_PATH_PATH, plan.spline(ts))
 
 
-def arm_for_mission(conn: VehicleConnection, run: MissionRun) -> None:
-    """AUTO, then arm, which starts the mission at a known step (a vehicle left armed is
-    disarmed first); from here on the run takes this mission's samples only."""
-    hb = conn.last_heartbeat
-    if hb is not None and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
-        conn.arm(False)  # arming in AUTO is what starts the mission at a known step
-    conn.set_mode(MODE_AUTO)
-    run.bounds.earliest_start = run.newest_step
-    run.critical.watching = True
-    conn.arm(True)
-
-
 class FlightWatch:
-    """What ends a flight early: no new control step for `stall_timeout_s` of wall time, the
-    vehicle saying it cannot fly on, its autopilot stopping, or nothing heard from it."""
+    """What ends a flight early: no new control step for `stall_timeout_s` of wall time (with
+    `from_start` False, only once the flight has started: before, another ground station has
+    not armed the vehicle yet), the vehicle saying it cannot fly on, its autopilot stopping, or
+    nothing heard from it."""
 
-    def __init__(self, run: MissionRun, stall_timeout_s: float) -> None:
+    def __init__(self, run: MissionRun, stall_timeout_s: float, from_start: bool = True) -> None:
         self.run = run
         self.stall_timeout_s = stall_timeout_s
+        self.from_start = from_start
         self.last_seen, self.last_progress_s = run.newest_step, time.monotonic()
 
     def check(self, conn: VehicleConnection) -> None:
         run, stall_timeout_s = self.run, self.stall_timeout_s
-        if run.newest_step != self.last_seen:
+        waiting = not self.from_start and run.bounds.start_step is None
+        if run.newest_step != self.last_seen or waiting:
             self.last_seen, self.last_progress_s = run.newest_step, time.monotonic()
         elif time.monotonic() - self.last_progress_s > stall_timeout_s:
             raise GroundStationError(
@@ -353,13 +358,3 @@ def report_lost_telemetry(run: MissionRun, out_path: Path) -> None:
 def stop_listening(conn: VehicleConnection, run: MissionRun) -> None:
     conn.remove_listener(run.on_vehicle)
     conn.remove_listener(run.on_truth)
-
-
-def _disarm_on_the_way_out(conn: VehicleConnection) -> None:
-    """Disarm after whatever ended the run; a vehicle that does not answer is left as it is
-    (nothing more can be done from here), and the first error is the one reported."""
-    try:
-        conn.arm(False, timeout_s=_DISARM_TIMEOUT_S)
-    except (GroundStationError, OSError):
-        pass
-

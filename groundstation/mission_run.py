@@ -1,11 +1,13 @@
-"""One mission's recording as the vehicle's messages arrive: which samples are the mission's,
-and each, in step order, a row of the recording.
+"""One mission's (or one flight's) recording as the vehicle's messages arrive: which samples
+are the mission's, and each, in step order, a row of the recording.
 
 `MissionRun` only routes a message to the part whose job it is:
 
 - `VehicleFacts`: what the vehicle says of itself (model constants, NED origin, RX counters).
 - `CriticalWatch`: whether it says it cannot fly on (HEARTBEAT CRITICAL), and why (STATUSTEXT).
-- `MissionBounds`: which steps are the mission's (from its arming to its completion).
+- `MissionBounds`: which steps are the mission's (from its arming to its completion), or
+  `FlightBounds`: the flight's (from the arming to the disarming, as the onboard log holds
+  them), for a flight another ground station flies (`groundstation.observer`).
 - `ReorderBuffer`: the samples not yet recorded, put in step order; a gap is given up once the
   newest sample is REORDER_WINDOW_STEPS on, never filled in.
 - `SummaryInputs`: what the summary needs of every recorded step.
@@ -145,16 +147,43 @@ class CriticalWatch:
         return self.text
 
 
-class MissionBounds:
+class StepBounds:
+    """Which steps a run records: from `start_step` to `end_step` (not included), each known
+    once a sample shows it (`start_of`, `keeps`)."""
+
+    def __init__(self) -> None:
+        self.start_step: int | None = None
+        self.end_step: int | None = None
+
+    def start_of(self, sample: Mapping[str, float], step: int, dt_us: float) -> int | None:
+        """The run's first step, if `sample` shows the run under way; else None."""
+        raise NotImplementedError
+
+    def keeps(self, sample: Mapping[str, float], step: int) -> bool:
+        """Whether a sample at or after the start is one of the run's (it may show the end)."""
+        raise NotImplementedError
+
+    def end_at(self, end_step: int) -> None:
+        self.end_step = end_step if self.end_step is None else min(self.end_step, end_step)
+
+    def expected_steps(self, last_recorded: int | None) -> int:
+        """The run's steps: to its end, or (a run ended early) to the newest recorded."""
+        if self.start_step is None:
+            return 0
+        end = self.end_step if self.end_step is not None else (
+            last_recorded + 1 if last_recorded is not None else self.start_step)
+        return end - self.start_step
+
+
+class MissionBounds(StepBounds):
     """Which steps are the mission's: from the arming step in AUTO to the step at which the
     autopilot reports the mission complete."""
 
     def __init__(self) -> None:
+        super().__init__()
         # a start is only taken at or after the last step seen before our own arm command:
         # samples of an earlier mission may still be in flight
         self.earliest_start: int | None = None
-        self.start_step: int | None = None
-        self.end_step: int | None = None
         # steps from start to end by the mission's plan: the end when its first COMPLETE sample
         # was lost (a later one is what arrives)
         self.mission_steps: int | None = None
@@ -171,22 +200,46 @@ class MissionBounds:
         start = step - (round(sample["mission_time_s"] * 1e6 / dt_us) if dt_us else 0)
         return None if start < self.earliest_start else start
 
+    def keeps(self, sample: Mapping[str, float], step: int) -> bool:
+        """A running mission's sample is one of its steps; the complete mission's is its end."""
+        if sample["mission_state"] != mavlink.MISSION_STATE_COMPLETE:
+            self.last_active = max(self.last_active, step)
+            return True
+        self.complete_at(step)
+        return False
+
     def complete_at(self, step: int) -> None:
         """A sample of the complete mission: the end is at it or, when that sample is not the
         first complete one (lost), where the plan puts the end, after every running one."""
         assert self.start_step is not None
-        end = step if self.end_step is None else min(self.end_step, step)
         if self.mission_steps is not None:
-            end = min(end, max(self.start_step + self.mission_steps, self.last_active + 1))
-        self.end_step = end
+            step = min(step, max(self.start_step + self.mission_steps, self.last_active + 1))
+        self.end_at(step)
 
-    def expected_steps(self, last_recorded: int | None) -> int:
-        """The mission's steps: to its end, or (a run ended early) to the newest recorded."""
-        if self.start_step is None:
-            return 0
-        end = self.end_step if self.end_step is not None else (
-            last_recorded + 1 if last_recorded is not None else self.start_step)
-        return end - self.start_step
+
+class FlightBounds(StepBounds):
+    """Which steps are the flight's, as the onboard log holds them: from the first armed record
+    to the first disarmed one after it, which it keeps. A disarmed vehicle rests on one step
+    (its SITL paused: the record of that step repeats, docs/protocol.md "Lockstep") and arms on
+    it, so the flight starts at the step it rested on, even when its first armed record is
+    lost. A vehicle armed before it was first heard is recorded from its first record."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.resting_step: int | None = None  # the newest step seen disarmed before the start
+
+    def start_of(self, sample: Mapping[str, float], step: int, dt_us: float) -> int | None:
+        if not sample["armed"]:
+            self.resting_step = max(step, self.resting_step or 0)
+            return None
+        rested = self.resting_step
+        return step if rested is None or rested > step else rested
+
+    def keeps(self, sample: Mapping[str, float], step: int) -> bool:
+        assert self.start_step is not None
+        if not sample["armed"] and step > self.start_step:  # at the start: a resting repeat
+            self.end_at(step + 1)
+        return self.end_step is None or step < self.end_step
 
 
 class ReorderBuffer:
@@ -246,10 +299,10 @@ class MissionRun:
     """One mission's recording as the vehicle's messages arrive (the module's docstring): each
     message to the part whose job it is, and the samples, in order, into the recording."""
 
-    def __init__(self, with_truth: bool) -> None:
+    def __init__(self, with_truth: bool, bounds: StepBounds | None = None) -> None:
         self.facts = VehicleFacts()
         self.critical = CriticalWatch()
-        self.bounds = MissionBounds()
+        self.bounds = MissionBounds() if bounds is None else bounds
         self.buffer = ReorderBuffer(with_truth)
         self.recorded = SummaryInputs()
         self.t_now_s = 0.0  # the newest telemetry's simulation time, for the vehicle's texts
@@ -288,11 +341,8 @@ class MissionRun:
             bounds.start_step = buffer.next_step = start
         if step < buffer.next_step:
             return  # recorded already (a duplicate), or given up (too late)
-        if sample["mission_state"] == mavlink.MISSION_STATE_COMPLETE:
-            bounds.complete_at(step)
-        else:
-            bounds.last_active = max(bounds.last_active, step)
-            buffer.pending[step] = sample
+        if bounds.keeps(sample, step):
+            buffer.pending.setdefault(step, sample)  # the step's first record, as the log's
         if bounds.end_step is not None:
             buffer.drop_from(bounds.end_step)
 

@@ -17,7 +17,7 @@ from groundstation.client import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from groundstation.memory_link import InMemoryLink
 from wire.codec import Codec, MavlinkMessage, decode_char_field, mavlink
 from wire.messages import DT_NAME
-from wire.modes import MODE_AUTO
+from wire.modes import MODE_AUTO, MODE_MANUAL
 from wire.records import TELEMETRY, TRUTH
 
 Values = Callable[[int], Mapping[str, float]]
@@ -140,3 +140,76 @@ class FakeVehicle:
             self._say(self._heartbeat())
             if self.armed:  # the mission, and a few steps of the complete one after it
                 self._fly(range(self.start, self.start + self.steps + 3))
+
+
+class WatchedVehicle(FakeVehicle):
+    """A vehicle another ground station flies, for an observer (`groundstation record`): it
+    says its constants unasked (and again with each command's answer), keeps every message it
+    is sent (`received`) and, once asked for its per-step records, flies by itself: it rests
+    disarmed on step `start` (that record repeated), arms there in MANUAL, goes AUTO at
+    `auto`, and its first disarmed record is step `start + steps` (then repeated, with other
+    values). The flight's second half goes out once the observer has read the stored
+    `mission` (its MISSION_ACK), as a real flight goes on while the observer downloads."""
+
+    def __init__(self, *, auto: int, mission: Sequence[MavlinkMessage] = (),
+                 repeat_tau_u_N: float = -1.0, arms: bool = True, **kwargs: object) -> None:
+        """`arms` False: it rests on step `start` for good (nobody arms it)."""
+        self.received: list[MavlinkMessage] = []
+        self.auto, self.mission, self.repeat_tau_u_N = auto, list(mission), repeat_tau_u_N
+        self.arms = arms
+        self.flying = False
+        super().__init__(**kwargs)  # type: ignore[arg-type]
+        self._say_constants()
+
+    @property
+    def end(self) -> int:
+        return self.start + self.steps  # the first disarmed step
+
+    def sample(self, step: int) -> dict[str, float]:
+        armed = self.start <= step < self.end
+        mode = MODE_AUTO if self.auto <= step < self.end else MODE_MANUAL
+        return {**self.values(step), "step": float(step), "armed": float(armed),
+                "mode": float(mode), "mission_state": float(mavlink.MISSION_STATE_ACTIVE),
+                "mission_time_s": max(0, step - self.auto) * self.dt_us * 1e-6}
+
+    def _rest(self, step: int, times: int, tau_u_N: float | None = None) -> None:
+        """Disarmed on `step`: its record again (as a paused SITL's resends make it)."""
+        values = self.sample(step) | {"armed": 0.0, "mode": float(MODE_MANUAL)} | (
+            {} if tau_u_N is None else {"tau_u_N": tau_u_N})
+        for _ in range(times):
+            self._say(TELEMETRY.message(step * self.dt_us, values))
+
+    def _answer(self, msg: MavlinkMessage) -> None:
+        self.received.append(msg)
+        kind = msg.get_type()
+        if kind == "MISSION_REQUEST_LIST":
+            self._say(mavlink.MAVLink_mission_count_message(
+                GCS_SYSTEM_ID, GCS_COMPONENT_ID, len(self.mission),
+                mavlink.MAV_MISSION_TYPE_MISSION))
+        elif kind == "MISSION_REQUEST_INT":
+            self._say(self.mission[msg.seq])
+        elif kind == "MISSION_ACK" and self.flying:
+            self._second_half()
+        else:
+            super()._answer(msg)
+
+    def _on_command(self, msg: MavlinkMessage) -> None:
+        if msg.command != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            super()._on_command(msg)
+            self._say_constants()  # no HEARTBEAT to answer: as its 1 Hz stream comes round
+            return
+        self._rest(self.start, 3)
+        if not self.arms:
+            return
+        self.armed, self.mode, self.flying = True, MODE_MANUAL, True
+        self._say(self._heartbeat())
+        self._fly(range(self.start, self.auto + 5))
+        self.mode = MODE_AUTO
+        self._say(self._heartbeat())
+
+    def _second_half(self) -> None:
+        self.flying = False
+        self._fly(range(self.auto + 5, self.end + 1))
+        self.armed, self.mode = False, MODE_MANUAL
+        self._say(self._heartbeat())
+        self._rest(self.end, 2, self.repeat_tau_u_N)

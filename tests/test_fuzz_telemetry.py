@@ -82,7 +82,7 @@ class TelemetryWorld:
         self.send(mavlink.MAVLink_named_value_int_message(0, DT_NAME.encode(), DT_US))
         self.send(mavlink.MAVLink_gps_global_origin_message(368000000, -1219000000, 0, 0))
         assert self.run.facts.known
-        # what the flight loop sets when it arms (flight.arm_for_mission, prepare_flight)
+        # what the flight loop sets when it arms (pilot.Flying.prepare and take_off)
         self.run.bounds.earliest_start, self.run.critical.watching = 0, True
         self.run.bounds.mission_steps = STEPS
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import pexpect
 import pytest
 
-from groundstation.__main__ import report
 from groundstation.recording import read_recording
+from groundstation.report import report
 from tests.process_helpers import ROOT, spawned, start_autopilot, start_sitl
 from tests.test_stock_mavproxy import (
     CONSOLE_TIMEOUT_S,
