@@ -52,6 +52,7 @@ def watched(**kwargs: object) -> WatchedVehicle:
 
 
 def static_entities(path: Path) -> set[str]:
+    """The entities a recording logs as static (run/info, the map's layers, the path)."""
     (entry,) = rr.chunk.RrdReader(path).recordings()
     return {chunk.entity_path.lstrip("/")
             for chunk in rr.chunk.RrdReader(path).stream(store=entry) if chunk.is_static}

@@ -24,13 +24,33 @@ import numpy as np
 from groundstation.client import VehicleConnection
 from groundstation.missions import trajectory_items
 from groundstation.processes import sitl_and_autopilot
-from groundstation.recording import read_recording
+from groundstation.recording import RecordingData, read_recording
 from groundstation.session import run_mission
 from tests.live_viewer import wait_for
 from wire.recording.signal_table import SIGNALS
 from wire.records import TELEMETRY
 
 LOG_CLOSE_S = 60.0  # after the disarm: a step at --speed 0, the writer's last flush, a rename
+TELEMETRY_PATHS = frozenset(s.path for s in SIGNALS if s.record is TELEMETRY)
+
+
+def log_holds_samples(onboard: RecordingData, gs: RecordingData) -> int:
+    """Every sample of the ground station's recording `gs` is in the onboard log, at its step
+    and time, and the log's value rounded to float32 is the ground station's exactly (the
+    module's docstring); both hold every telemetry signal and nothing else. Returns how many of
+    the log's values those are not float32 themselves."""
+    assert set(gs.scalars) == set(onboard.scalars) == TELEMETRY_PATHS
+    not_float32 = 0
+    for path in sorted(TELEMETRY_PATHS):
+        g, o = gs.scalars[path], onboard.scalars[path]
+        at = np.searchsorted(o.step, g.step)
+        assert at[-1] < len(o.step), path
+        np.testing.assert_array_equal(o.step[at], g.step, err_msg=path)
+        np.testing.assert_array_equal(o.sim_time_ns[at], g.sim_time_ns, err_msg=path)
+        rounded = o.values[at].astype(np.float32).astype(np.float64)
+        np.testing.assert_array_equal(rounded, g.values, err_msg=path)
+        not_float32 += int(np.count_nonzero(o.values[at] != rounded))
+    return not_float32
 
 
 def test_the_onboard_log_holds_the_ground_stations_samples(tmp_path: Path) -> None:
@@ -49,21 +69,9 @@ def test_the_onboard_log_holds_the_ground_stations_samples(tmp_path: Path) -> No
         conn.close()
     gs, onboard = read_recording(out), read_recording(log)
 
-    telemetry = {s.path for s in SIGNALS if s.record is TELEMETRY}
-    assert set(gs.scalars) == set(onboard.scalars) == telemetry
     steps = gs.scalars["qv/K"].step
     assert len(steps) == gs.run_info["steps"] > 400  # 15 s at 30 ms, none lost
-    not_float32 = 0
-    for path in sorted(telemetry):
-        g, o = gs.scalars[path], onboard.scalars[path]
-        at = np.searchsorted(o.step, g.step)
-        assert at[-1] < len(o.step), path
-        np.testing.assert_array_equal(o.step[at], g.step, err_msg=path)
-        np.testing.assert_array_equal(o.sim_time_ns[at], g.sim_time_ns, err_msg=path)
-        rounded = o.values[at].astype(np.float32).astype(np.float64)
-        np.testing.assert_array_equal(rounded, g.values, err_msg=path)
-        not_float32 += int(np.count_nonzero(o.values[at] != rounded))
-    assert not_float32 > 0  # the log keeps the autopilot's precision
+    assert log_holds_samples(onboard, gs) > 0  # the log keeps the autopilot's precision
     # the flight is longer than the mission: armed before it starts, disarmed after it ends
     log_steps = onboard.scalars["qv/K"].step
     assert log_steps[0] <= steps[0] and log_steps[-1] > steps[-1]
