@@ -49,7 +49,13 @@ from typing import TYPE_CHECKING
 from groundstation.fleet_spec import DEMO_SCENARIOS, parse_fleet_spec
 from groundstation.interrupts import RunInterrupted, exit_status, interruptible
 from groundstation.recording import DEFAULT_VIEWER_URL, check_live_viewer
-from wire.cli import host_port, instance_api_port, instance_number, instance_system_id
+from wire.cli import (
+    host_port,
+    instance_api_port,
+    instance_number,
+    instance_system_id,
+    positive_seconds,
+)
 from wire.console_log import add_verbosity_flags, process_logger, set_verbosity
 from wire.faults import TIMESTAMP, FaultLog
 from wire.modes import LAW_NAMES
@@ -112,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--listen", **listen)
     rec.add_argument("--instance", **instance)
     rec.add_argument("--vehicle", default="unknown", help="the vehicle's label in the summary")
-    rec.add_argument("--max-seconds", type=float, default=None, metavar="S",
+    rec.add_argument("--max-seconds", type=positive_seconds("--max-seconds"), metavar="S",
                      help="stop after S seconds of wall time, the recording complete up to there")
     rec.add_argument("--connect", **connect)
     rec.add_argument("--signing-key-file", **signing)

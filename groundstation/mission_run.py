@@ -5,9 +5,9 @@ are the mission's, and each, in step order, a row of the recording.
 
 - `VehicleFacts`: what the vehicle says of itself (model constants, NED origin, RX counters).
 - `CriticalWatch`: whether it says it cannot fly on (HEARTBEAT CRITICAL), and why (STATUSTEXT).
-- `MissionBounds`: which steps are the mission's (from its arming to its completion), or
-  `FlightBounds`: the flight's (from the arming to the disarming, as the onboard log holds
-  them), for a flight another ground station flies (`groundstation.observer`).
+- its bounds (`groundstation.run_bounds`): which steps are the mission's (from its arming to
+  its completion, `MissionBounds`), or the flight's (from the arming to the disarming, as the
+  onboard log holds them, `FlightBounds`: a flight another ground station flies).
 - `ReorderBuffer`: the samples not yet recorded, put in step order; a gap is given up once the
   newest sample is REORDER_WINDOW_STEPS on, never filled in.
 - `SummaryInputs`: what the summary needs of every recorded step.
@@ -31,11 +31,11 @@ import numpy as np
 from analysis.summary import INPUTS, summarize
 from groundstation.interrupts import uninterrupted
 from groundstation.recording import Recorder
+from groundstation.run_bounds import MissionBounds, StepBounds
 from groundstation.statustext import TextJoiner
 from wire.codec import MavlinkMessage, decode_char_field, mavlink
 from wire.geo import DEGE7, GeoOrigin
 from wire.messages import DT_NAME
-from wire.modes import MODE_AUTO
 from wire.planner import ARRIVAL_TOLERANCE_S, MissionPlan
 from wire.records import MODEL_CONSTANT_NAMES, RX_BAD, RX_DROP, RX_SIGN, TELEMETRY, TRUTH
 
@@ -47,7 +47,6 @@ VEHICLE_RX_NAMES = (RX_BAD, RX_DROP, RX_SIGN)
 _SENT_AS = {**dict.fromkeys(MODEL_CONSTANT_NAMES, "NAMED_VALUE_FLOAT"),
             **dict.fromkeys((DT_NAME, *VEHICLE_RX_NAMES), "NAMED_VALUE_INT")}
 CRITICAL_TEXT_WAIT_S = 0.5  # after a CRITICAL HEARTBEAT, for the STATUSTEXT that says why
-_RUNNING = (mavlink.MISSION_STATE_ACTIVE, mavlink.MISSION_STATE_COMPLETE)
 STEP_MAX = 2**24  # a record's step travels as float32: whole numbers are exact up to here
 # the latest record time the recording can hold: its timeline counts int64 nanoseconds, and 2^53
 # us (285 years) is within them whatever the rounding
@@ -147,101 +146,6 @@ class CriticalWatch:
         return self.text
 
 
-class StepBounds:
-    """Which steps a run records: from `start_step` to `end_step` (not included), each known
-    once a sample shows it (`start_of`, `keeps`)."""
-
-    def __init__(self) -> None:
-        self.start_step: int | None = None
-        self.end_step: int | None = None
-
-    def start_of(self, sample: Mapping[str, float], step: int, dt_us: float) -> int | None:
-        """The run's first step, if `sample` shows the run under way; else None."""
-        raise NotImplementedError
-
-    def keeps(self, sample: Mapping[str, float], step: int) -> bool:
-        """Whether a sample at or after the start is one of the run's (it may show the end)."""
-        raise NotImplementedError
-
-    def end_at(self, end_step: int) -> None:
-        self.end_step = end_step if self.end_step is None else min(self.end_step, end_step)
-
-    def expected_steps(self, last_recorded: int | None) -> int:
-        """The run's steps: to its end, or (a run ended early) to the newest recorded."""
-        if self.start_step is None:
-            return 0
-        end = self.end_step if self.end_step is not None else (
-            last_recorded + 1 if last_recorded is not None else self.start_step)
-        return end - self.start_step
-
-
-class MissionBounds(StepBounds):
-    """Which steps are the mission's: from the arming step in AUTO to the step at which the
-    autopilot reports the mission complete."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        # a start is only taken at or after the last step seen before our own arm command:
-        # samples of an earlier mission may still be in flight
-        self.earliest_start: int | None = None
-        # steps from start to end by the mission's plan: the end when its first COMPLETE sample
-        # was lost (a later one is what arrives)
-        self.mission_steps: int | None = None
-        self.last_active = -1  # the newest step seen with the mission running
-
-    def start_of(self, sample: Mapping[str, float], step: int, dt_us: float) -> int | None:
-        """The mission's first step, if `sample` shows our mission running; its own step may be
-        later (the first sample lost): the mission time in every sample says where it began."""
-        if self.earliest_start is None or step < self.earliest_start:
-            return None
-        if not (sample["armed"] and sample["mode"] == MODE_AUTO
-                and sample["mission_state"] in _RUNNING):
-            return None
-        start = step - (round(sample["mission_time_s"] * 1e6 / dt_us) if dt_us else 0)
-        return None if start < self.earliest_start else start
-
-    def keeps(self, sample: Mapping[str, float], step: int) -> bool:
-        """A running mission's sample is one of its steps; the complete mission's is its end."""
-        if sample["mission_state"] != mavlink.MISSION_STATE_COMPLETE:
-            self.last_active = max(self.last_active, step)
-            return True
-        self.complete_at(step)
-        return False
-
-    def complete_at(self, step: int) -> None:
-        """A sample of the complete mission: the end is at it or, when that sample is not the
-        first complete one (lost), where the plan puts the end, after every running one."""
-        assert self.start_step is not None
-        if self.mission_steps is not None:
-            step = min(step, max(self.start_step + self.mission_steps, self.last_active + 1))
-        self.end_at(step)
-
-
-class FlightBounds(StepBounds):
-    """Which steps are the flight's, as the onboard log holds them: from the first armed record
-    to the first disarmed one after it, which it keeps. A disarmed vehicle rests on one step
-    (its SITL paused: the record of that step repeats, docs/protocol.md "Lockstep") and arms on
-    it, so the flight starts at the step it rested on, even when its first armed record is
-    lost. A vehicle armed before it was first heard is recorded from its first record."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.resting_step: int | None = None  # the newest step seen disarmed before the start
-
-    def start_of(self, sample: Mapping[str, float], step: int, dt_us: float) -> int | None:
-        if not sample["armed"]:
-            self.resting_step = max(step, self.resting_step or 0)
-            return None
-        rested = self.resting_step
-        return step if rested is None or rested > step else rested
-
-    def keeps(self, sample: Mapping[str, float], step: int) -> bool:
-        assert self.start_step is not None
-        if not sample["armed"] and step > self.start_step:  # at the start: a resting repeat
-            self.end_at(step + 1)
-        return self.end_step is None or step < self.end_step
-
-
 class ReorderBuffer:
     """The mission's samples not yet recorded (and their truth, when recorded), released in
     step order: a missing step is waited for until REORDER_WINDOW_STEPS later ones arrived (or
@@ -262,11 +166,14 @@ class ReorderBuffer:
         for late in [k for k in self.pending if k >= end_step]:
             del self.pending[late]
 
-    def release(self, final: bool) -> Iterator[tuple[int, dict[str, float],
-                                                     dict[str, float] | None]]:
+    def release(self, final: bool, held: int | None = None) -> Iterator[
+            tuple[int, dict[str, float], dict[str, float] | None]]:
         """(step, sample, truth) of each sample ready to record, in step order; `final`: the
-        run ends, wait for nothing. A step leaves the buffer as it is handed out."""
+        run ends, wait for nothing; `held`: from this step on, wait. A step leaves the buffer
+        as it is handed out."""
         for step in sorted(self.pending):
+            if held is not None and step >= held:
+                return
             if step != self.next_step and not (final or self.gave_up(self.next_step)):
                 return
             if self.with_truth and step not in self.truth and not final:
@@ -341,8 +248,12 @@ class MissionRun:
             bounds.start_step = buffer.next_step = start
         if step < buffer.next_step:
             return  # recorded already (a duplicate), or given up (too late)
+        ended = bounds.end_step is not None
         if bounds.keeps(sample, step):
-            buffer.pending.setdefault(step, sample)  # the step's first record, as the log's
+            if not ended and bounds.end_step is not None:
+                buffer.pending[step] = sample  # the run's last record: its step's last
+            else:
+                buffer.pending.setdefault(step, sample)  # the step's first, as the log's
         if bounds.end_step is not None:
             buffer.drop_from(bounds.end_step)
 
@@ -372,11 +283,14 @@ class MissionRun:
     def commit(self, recorder: Recorder, dt_s: float, final: bool = False) -> None:
         """Log the events, and the samples the buffer releases (with their truth, when truth is
         recorded) in step order. Samples are only pending once the start step is known."""
+        bounds = self.bounds
+        held = self.newest_step if (bounds.holds_newest and bounds.end_step is None
+                                    and not final) else None
         with uninterrupted():  # a sample leaves the queue only into the recording
             while self.events:
                 t, text, level = self.events.pop(0)
                 recorder.log_event(t, text, level)
-            for step, sample, truth in self.buffer.release(final):
+            for step, sample, truth in self.buffer.release(final, held):
                 assert self.bounds.start_step is not None
                 scalars = recorder.log_record(step, sample, truth)
                 self.recorded.add(step, (step - self.bounds.start_step) * dt_s, scalars)

@@ -1,7 +1,7 @@
 """`groundstation record`: a flight another ground station flies (MAVProxy, QGroundControl)
 recorded by the one flight loop (`groundstation.flight`) exactly as a flight of its own: the
 same run, rows, recorder, signal table and blueprint, from the vehicle's arming to its
-disarming (`mission_run.FlightBounds`, the steps the onboard log holds), or until a signal or
+disarming (`run_bounds.FlightBounds`, the steps the onboard log holds), or until a signal or
 `--max-seconds`.
 
 `Watching` is the loop's pilot for it (`groundstation.pilot`), and sends nothing that changes
@@ -31,7 +31,8 @@ from groundstation.flight import (
     log_desired_path,
     prepare_flights,
 )
-from groundstation.mission_run import FlightBounds, MissionRun, StepBounds
+from groundstation.mission_run import MissionRun
+from groundstation.run_bounds import FlightBounds, StepBounds
 from groundstation.session import OwnFile
 from wire.codec import MavlinkMessage, mavlink
 from wire.console_log import process_logger
@@ -65,8 +66,6 @@ class Watching:
     steps_from_take_off = False
 
     def __init__(self, max_seconds: float | None = None) -> None:
-        if max_seconds is not None and not max_seconds > 0:
-            raise ValueError(f"--max-seconds must be positive, got {max_seconds:g}")
         self.max_seconds = max_seconds
         self.deadline_s = None if max_seconds is None else time.monotonic() + max_seconds
         self.started = False  # the flight's first step is known
@@ -90,12 +89,22 @@ class Watching:
             which = "" if conn.system_id is None else f" of system id {conn.system_id}"
             say(f"observing: waiting for the vehicle's HEARTBEAT{which} (nothing that changes "
                 "the vehicle is sent)")
-            conn.wait_vehicle(self._left_s(), ready=False)
+            self._wait(conn, "the vehicle's HEARTBEAT", ready=False)
             assert conn.target is not None and conn.last_heartbeat is not None
             say(f"heard vehicle {conn.target[0]}: {_state_of(conn.last_heartbeat)}")
         if not conn.vehicle_ready():
             say("waiting for the vehicle's SITL (its HEARTBEAT says it is not ready)")
-            conn.wait_vehicle(self._left_s())
+            self._wait(conn, "the vehicle's SITL", ready=True)
+
+    def _wait(self, conn: VehicleConnection, what: str, ready: bool) -> None:
+        """Until the vehicle is heard (ready), however long, or until --max-seconds."""
+        try:
+            conn.wait_vehicle(self._left_s(), ready=ready)
+        except GroundStationError:
+            if self.deadline_s is None:
+                raise
+            raise GroundStationError(f"--max-seconds {self.max_seconds:g} passed waiting for "
+                                     f"{what}") from None
 
     def prepare(self, member: FleetMember, run: MissionRun, wp_speed_m_s: float
                 ) -> MissionPlan | None:
@@ -111,9 +120,9 @@ class Watching:
             self.started = True
             run.critical.watching = True  # from the arming on, its trouble is this flight's
             assert isinstance(bounds, FlightBounds)
-            when = ("before it was heard: recording from step" if bounds.resting_step is None
-                    else "at step")
-            say(f"armed {when} {bounds.start_step}, to {flight.info['rrd']}")
+            to = f"recording to {flight.info['rrd']}"
+            self._say(f"armed at step {bounds.start_step}: {to}" if bounds.resting_step is not
+                      None else f"armed before it was heard: {to} from step {bounds.start_step}")
         hb = flight.conn.last_heartbeat
         if self.started and not self.mission_read and hb is not None and (
                 hb.custom_mode == MODE_AUTO and _armed(hb)):
@@ -136,27 +145,32 @@ class Watching:
             items = list(conn.download())
             plan = plan_mission(items, origin, conn.read_param("WP_SPEED")) if items else None
         except (WireError, ValueError) as exc:
-            say(f"the mission in force could not be read ({exc}): no desired path drawn")
+            self._say(f"the mission in force could not be read ({exc}): no desired path drawn")
             return
         if plan is None:
-            say("AUTO with no mission stored: no desired path drawn")
+            self._say("AUTO with no mission stored: no desired path drawn")
             return
         flight.plan = plan
         log_desired_path(flight.recorder, plan, float(flight.info["dt_s"]))
-        say(f"the mission in force: {len(items)} items, {plan.duration_s:.1f} s, drawn")
+        self._say(f"the mission in force: {len(items)} items, {plan.duration_s:.1f} s, drawn")
 
     def land(self, flight: Flight) -> None:
         bounds = flight.run.bounds
-        if self.line_open:
-            print(file=sys.stderr)
         if self.stopped_by_clock:
-            say(f"--max-seconds {self.max_seconds:g} reached: the flight recorded so far")
+            self._say(f"--max-seconds {self.max_seconds:g} reached: the flight recorded so far")
         else:
             assert bounds.end_step is not None
-            say(f"disarmed at step {bounds.end_step - 1}: the flight is recorded")
+            self._say(f"disarmed at step {bounds.end_step - 1}: the flight is recorded")
 
     def abandon(self, conn: VehicleConnection) -> None:
         pass  # the vehicle is left as the ground station that flies it has it
+
+    def _say(self, text: str) -> None:
+        """A line of its own, after the progress line if one is open."""
+        if self.line_open:
+            print(file=sys.stderr)
+            self.line_open = False
+        say(text)
 
 
 def record_flight(conn: VehicleConnection, out_path: Path, *, vehicle: str = "unknown",

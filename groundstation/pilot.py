@@ -14,7 +14,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Protocol
 
 from groundstation.client import GroundStationError
-from groundstation.mission_run import MissionBounds, StepBounds, planned_steps
+from groundstation.mission_run import planned_steps
+from groundstation.run_bounds import MissionBounds, StepBounds
 from wire.codec import mavlink
 from wire.messages import DT_NAME
 from wire.modes import MODE_AUTO

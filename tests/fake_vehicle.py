@@ -152,11 +152,15 @@ class WatchedVehicle(FakeVehicle):
     `mission` (its MISSION_ACK), as a real flight goes on while the observer downloads."""
 
     def __init__(self, *, auto: int, mission: Sequence[MavlinkMessage] = (),
-                 repeat_tau_u_N: float = -1.0, arms: bool = True, **kwargs: object) -> None:
-        """`arms` False: it rests on step `start` for good (nobody arms it)."""
+                 repeat_tau_u_N: float = -1.0, arms: bool = True,
+                 recomputed_tau_u_N: float | None = None, **kwargs: object) -> None:
+        """`arms` False: it rests on step `start` for good (nobody arms it).
+        `recomputed_tau_u_N`: the disarm comes as the SITL sends the last armed step's state
+        again, so that step's record is made again, disarmed, with this force (the SITL, which
+        had that step's armed command, is then on the next step)."""
         self.received: list[MavlinkMessage] = []
         self.auto, self.mission, self.repeat_tau_u_N = auto, list(mission), repeat_tau_u_N
-        self.arms = arms
+        self.arms, self.recomputed_tau_u_N = arms, recomputed_tau_u_N
         self.flying = False
         super().__init__(**kwargs)  # type: ignore[arg-type]
         self._say_constants()
@@ -209,7 +213,9 @@ class WatchedVehicle(FakeVehicle):
 
     def _second_half(self) -> None:
         self.flying = False
-        self._fly(range(self.auto + 5, self.end + 1))
+        self._fly(range(self.auto + 5, self.end + (self.recomputed_tau_u_N is None)))
         self.armed, self.mode = False, MODE_MANUAL
         self._say(self._heartbeat())
+        if self.recomputed_tau_u_N is not None:
+            self._rest(self.end - 1, 1, self.recomputed_tau_u_N)
         self._rest(self.end, 2, self.repeat_tau_u_N)

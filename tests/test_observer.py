@@ -20,11 +20,14 @@ from groundstation.client import (
     GroundStationError,
     VehicleConnection,
 )
+from groundstation.mission_run import MissionRun
 from groundstation.missions import trajectory_items
 from groundstation.observer import record_flight
-from groundstation.recording import read_recording
+from groundstation.recording import Recorder, read_recording
+from groundstation.run_bounds import FlightBounds
 from tests.fake_vehicle import WatchedVehicle
-from wire.codec import mavlink
+from wire.codec import Codec, MavlinkMessage, mavlink
+from wire.records import TELEMETRY
 
 DT_US = 30_000
 START, AUTO, STEPS = 7, 12, 50  # the arming step (MANUAL), AUTO from here, armed steps
@@ -105,6 +108,47 @@ def test_a_lost_first_armed_record_starts_the_flight_at_the_step_it_rested_on(
     summary = observe(watched(lost={START}), tmp_path / "observed.rrd")
     assert summary["steps"] == END + 1 - START  # from the resting step, not the first heard
     assert summary["telemetry_samples"] == END - START
+
+
+def test_a_disarm_that_computes_the_last_step_again_ends_the_flight_on_that_record(
+        tmp_path: Path) -> None:
+    """The onboard log holds both records of that step and is read back as the later: so is
+    the observer's recording (one row: the disarmed record replaces the armed one)."""
+    out = tmp_path / "observed.rrd"
+    summary = observe(watched(recomputed_tau_u_N=-7.0), out)
+    recorded = list(range(START, END))  # the first disarmed record is at END - 1
+    assert summary["steps"] == summary["telemetry_samples"] == len(recorded)
+    tau = read_recording(out).scalars["control/tau_u"]
+    np.testing.assert_array_equal(tau.step, recorded)
+    np.testing.assert_array_equal(tau.values, [2.0 * (k - START) for k in recorded[:-1]] + [-7.0])
+
+
+def _record(step: int, armed: bool, tau_u_N: float = 0.0) -> MavlinkMessage:
+    """A per-step record of `step` as it comes off the wire."""
+    values = {"step": float(step), "armed": float(armed), "tau_u_N": tau_u_N}
+    (msg,) = Codec(GCS_SYSTEM_ID, GCS_COMPONENT_ID).decode_datagram(
+        Codec(1, 1).encode(TELEMETRY.message(step * DT_US, values)))
+    return msg
+
+
+def test_a_flights_newest_step_waits_until_a_later_one_or_its_disarmed_record(
+        tmp_path: Path) -> None:
+    """Committed between every record, as the flight loop does: the newest armed step is not
+    recorded until the next step's record shows it cannot be made again."""
+    run = MissionRun(with_truth=False, bounds=FlightBounds())
+    with Recorder(tmp_path / "held.rrd", recording_name="held") as rec:
+        for msg in (_record(5, False), _record(5, False), _record(5, True, 1.0),
+                    _record(6, True, 2.0), _record(7, True, 3.0)):
+            run.on_vehicle(msg)
+            run.commit(rec, DT_US * 1e-6)
+        assert list(run.recorded.steps) == [5, 6] and not run.done  # step 7 held
+        run.on_vehicle(_record(7, False, -7.0))  # the disarm, step 7 computed again
+        run.commit(rec, DT_US * 1e-6)
+        assert list(run.recorded.steps) == [5, 6, 7] and run.done
+        run.on_vehicle(_record(8, False))  # the disarmed SITL's next step: not the flight's
+        run.commit(rec, DT_US * 1e-6, final=True)
+    assert list(run.recorded.inputs["control/tau_u"]) == [1.0, 2.0, -7.0]
+    assert run.expected_steps == 3
 
 
 def test_a_vehicle_nobody_arms_ends_at_max_seconds_with_no_flight(tmp_path: Path) -> None:

@@ -1,12 +1,14 @@
-"""A MAVProxy-flown mission, recorded by `python -m groundstation record` as an observer on the
-autopilot's second ground-station link, is the onboard log of the same flight, sample for
-sample: real `python -m sitl`, `python -m autopilot` (two `--gcs` links, as its default 14550
-and 14540) and MAVProxy (its interactive console, driven with pexpect as in
+"""A MAVProxy-flown mission, recorded by `python -m groundstation record` as an observer, is
+the onboard log of the same flight, sample for sample: real `python -m sitl`, `python -m
+autopilot` and MAVProxy (its interactive console, driven with pexpect as in
 tests/test_stock_mavproxy.py) uploading tests/test_stock_mavproxy.py's square, arming in
-MANUAL, flying AUTO to the mission's end and disarming. The log is then fetched the way a user
-fetches it (`python -m groundstation logs download`, on the link the observer had).
+MANUAL, flying AUTO to the mission's end and disarming. The observer shares the autopilot with
+MAVProxy both ways a user would: on the autopilot's second ground-station link (two `--gcs`
+links, as its default 14550 and 14540), or on MAVProxy's own link through MAVProxy
+(`--out`, the autopilot with one link). The log is then fetched the way a user fetches it
+(`python -m groundstation logs download`, where the observer listened).
 
-Both are arm to disarm (the observer's steps are `mission_run.FlightBounds`'); the comparison is
+Both are arm to disarm (the observer's steps are `run_bounds.FlightBounds`'); the comparison is
 tests/test_onboard_log_equal.py's (`log_holds_samples`: every step and time equal, the log's
 float64 value rounded to float32 the observer's DEBUG_FLOAT_ARRAY value), and here the steps
 are the same both ways too: nothing of the flight is missing from either.
@@ -25,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pexpect
+import pytest
 
 from groundstation.recording import read_recording
 from tests.process_helpers import ROOT, spawned, start_autopilot, start_sitl
@@ -77,8 +80,9 @@ def fly_with_mavproxy(console: Console, mission_file: Path) -> None:
     console.run("disarm", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
 
 
+@pytest.mark.parametrize("route", ["autopilot link", "MAVProxy --out"])
 def test_the_observers_recording_of_a_mavproxy_flight_is_its_onboard_log(
-        tmp_path: Path) -> None:
+        tmp_path: Path, route: str) -> None:
     mission_file, log_dir = tmp_path / "square.txt", tmp_path / "logs"
     out, fetched = tmp_path / "observed.rrd", tmp_path / "log1.rrd"
     write_wpl(mission_file)
@@ -89,9 +93,12 @@ def test_the_observers_recording_of_a_mavproxy_flight_is_its_onboard_log(
                          f"127.0.0.1:{observer_port}", stdout=subprocess.PIPE)
         said = Stderr(observer)
         said.wait_for(rb"waiting for the vehicle's HEARTBEAT", CONSOLE_TIMEOUT_S)
+        through_mavproxy = route == "MAVProxy --out"
+        out_link = [f"--out=udpout:127.0.0.1:{observer_port}"] if through_mavproxy else []
+        second_link = [] if through_mavproxy else ["--gcs", f"udpout:127.0.0.1:{observer_port}"]
         child = pexpect.spawn(
             str(MAVPROXY), [f"--master=udpin:127.0.0.1:{mavproxy_port}",
-                            f"--state-basedir={tmp_path}"],
+                            f"--state-basedir={tmp_path}", *out_link],
             cwd=str(tmp_path), encoding="utf-8", codec_errors="replace",
             timeout=CONSOLE_TIMEOUT_S,
             env={"PATH": str(MAVPROXY.parent) + ":/usr/bin:/bin", "HOME": str(tmp_path),
@@ -100,8 +107,8 @@ def test_the_observers_recording_of_a_mavproxy_flight_is_its_onboard_log(
         console = Console(child)
         try:
             console.expect("Waiting for heartbeat")  # its socket is bound
-            start_autopilot(spawn, sitl_port, mavproxy_port, None, "--gcs",
-                            f"udpout:127.0.0.1:{observer_port}", "--log-dir", str(log_dir))
+            start_autopilot(spawn, sitl_port, mavproxy_port, None, *second_link, "--log-dir",
+                            str(log_dir))
             said.wait_for(rb"waiting for the vehicle to arm", CONSOLE_TIMEOUT_S)
             fly_with_mavproxy(console, mission_file)
             said.wait_for(rb"disarmed at step \d+: the flight is recorded", CONSOLE_TIMEOUT_S)
@@ -109,11 +116,14 @@ def test_the_observers_recording_of_a_mavproxy_flight_is_its_onboard_log(
             summary = json.loads(observer.stdout.read())
             poll(lambda: (log_dir / "00000001.rrd").exists(), LOG_CLOSE_S,
                  "the flight's log to be closed")
-            got = subprocess.run(
-                [sys.executable, "-m", "groundstation", "logs", "download", "1", "--out",
-                 str(fetched), "--listen", f"127.0.0.1:{observer_port}"],
-                capture_output=True, text=True, cwd=ROOT, timeout=DOWNLOAD_S)
-            assert got.returncode == 0, got.stderr
+            if through_mavproxy:  # the file itself: its download is the link case's (and
+                fetched = log_dir / "00000001.rrd"  # tests/test_onboard_log_process.py's)
+            else:
+                got = subprocess.run(
+                    [sys.executable, "-m", "groundstation", "logs", "download", "1", "--out",
+                     str(fetched), "--listen", f"127.0.0.1:{observer_port}"],
+                    capture_output=True, text=True, cwd=ROOT, timeout=DOWNLOAD_S)
+                assert got.returncode == 0, got.stderr
         finally:
             child.terminate(force=True)
             child.close()

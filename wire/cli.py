@@ -39,6 +39,22 @@ def floats(n: int, what: str) -> Callable[[str], tuple[float, ...]]:
     return parse
 
 
+def positive_seconds(what: str) -> Callable[[str], float]:
+    """An argparse `type=` for a finite duration above zero, in seconds."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{what} must be a number of seconds above 0, "
+                                             f"got {text!r}")
+        return value
+
+    return parse
+
+
 def join_negative_values(argv: Sequence[str], options: Sequence[str]) -> list[str]:
     """`--start -2,6,0` as `--start=-2,6,0`: argparse would take "-2,6,0" for an option."""
     out: list[str] = []
