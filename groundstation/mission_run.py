@@ -13,11 +13,12 @@ are the mission's, and each, in step order, a row of the recording.
 - `SummaryInputs`: what the summary needs of every recorded step.
 
 A sample that never arrives is a gap: the recording's run/info says how many
-(`telemetry_lost`); duplicates are recorded once. A record that cannot be one of the vehicle's
-steps (its step not a whole number in 0 .. 2^24, float32's exact integers, or its time_usec not
-step x DT_US, as the lockstep stamps every record, or beyond the recording's timeline) is
-refused (`SampleError`) before it touches the run: one garbled or forged frame must not move
-the reorder window and lose the recording.
+(`telemetry_lost`); duplicates are recorded once, the step's last record up to the run's end
+(the one a reader of the onboard log, which writes each, keeps). A record that cannot be one
+of the vehicle's steps (its step not a whole number in 0 .. 2^24, float32's exact integers, or
+its time_usec not step x DT_US, as the lockstep stamps every record, or beyond the recording's
+timeline) is refused (`SampleError`) before it touches the run: one garbled or forged frame
+must not move the reorder window and lose the recording.
 """
 
 from __future__ import annotations
@@ -250,10 +251,10 @@ class MissionRun:
             return  # recorded already (a duplicate), or given up (too late)
         ended = bounds.end_step is not None
         if bounds.keeps(sample, step):
-            if not ended and bounds.end_step is not None:
-                buffer.pending[step] = sample  # the run's last record: its step's last
-            else:
-                buffer.pending.setdefault(step, sample)  # the step's first, as the log's
+            if ended:  # after the run's last record: a repeat of a step, not the run's
+                buffer.pending.setdefault(step, sample)
+            else:  # a step made again: its last record, as a reader keeps a step
+                buffer.pending[step] = sample
         if bounds.end_step is not None:
             buffer.drop_from(bounds.end_step)
 

@@ -94,10 +94,11 @@ class FlightBounds(StepBounds):
     to the first disarmed one after it, which it keeps. A disarmed vehicle rests on one step
     (its SITL paused: the record of that step repeats, docs/protocol.md "Lockstep") and arms on
     it, so the flight starts at the step it rested on, even when its first armed record is
-    lost. A vehicle armed before it was first heard is recorded from its first record. A
-    disarm can come as the SITL's state of the last armed step is sent again: that step is
-    computed again, disarmed, and the log holds both records, read back as the later; so the
-    newest step is held (`holds_newest`) and the first disarmed record replaces its step's."""
+    lost. A vehicle armed before it was first heard is recorded from its first record. A mode
+    change or a disarm can come as the SITL sends its step's state again: the autopilot then
+    computes that step again (`autopilot.lockstep_follow.classify`), and the log holds both
+    records, read back as the later; so the newest step is held (`holds_newest`) until a later
+    step or the end shows it will not be made again, and the later record is the one kept."""
 
     holds_newest = True
 

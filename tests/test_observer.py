@@ -134,20 +134,22 @@ def _record(step: int, armed: bool, tau_u_N: float = 0.0) -> MavlinkMessage:
 def test_a_flights_newest_step_waits_until_a_later_one_or_its_disarmed_record(
         tmp_path: Path) -> None:
     """Committed between every record, as the flight loop does: the newest armed step is not
-    recorded until the next step's record shows it cannot be made again."""
+    recorded until the next step's record shows it will not be made again; a step made again
+    (a mode change as the SITL resent its state) is its later record, as the log reads back."""
     run = MissionRun(with_truth=False, bounds=FlightBounds())
     with Recorder(tmp_path / "held.rrd", recording_name="held") as rec:
         for msg in (_record(5, False), _record(5, False), _record(5, True, 1.0),
-                    _record(6, True, 2.0), _record(7, True, 3.0)):
+                    _record(6, True, 2.0), _record(6, True, 2.5), _record(7, True, 3.0)):
             run.on_vehicle(msg)
             run.commit(rec, DT_US * 1e-6)
         assert list(run.recorded.steps) == [5, 6] and not run.done  # step 7 held
         run.on_vehicle(_record(7, False, -7.0))  # the disarm, step 7 computed again
         run.commit(rec, DT_US * 1e-6)
         assert list(run.recorded.steps) == [5, 6, 7] and run.done
-        run.on_vehicle(_record(8, False))  # the disarmed SITL's next step: not the flight's
+        for msg in (_record(7, False, -8.0), _record(8, False)):  # the disarmed SITL's repeats
+            run.on_vehicle(msg)
         run.commit(rec, DT_US * 1e-6, final=True)
-    assert list(run.recorded.inputs["control/tau_u"]) == [1.0, 2.0, -7.0]
+    assert list(run.recorded.inputs["control/tau_u"]) == [1.0, 2.5, -7.0]
     assert run.expected_steps == 3
 
 
