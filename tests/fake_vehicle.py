@@ -153,14 +153,16 @@ class WatchedVehicle(FakeVehicle):
 
     def __init__(self, *, auto: int, mission: Sequence[MavlinkMessage] = (),
                  repeat_tau_u_N: float = -1.0, arms: bool = True,
-                 recomputed_tau_u_N: float | None = None, **kwargs: object) -> None:
-        """`arms` False: it rests on step `start` for good (nobody arms it).
+                 recomputed_tau_u_N: float | None = None, disarms: bool = True,
+                 **kwargs: object) -> None:
+        """`arms` False: it rests on step `start` for good (nobody arms it); `disarms` False:
+        its steps stop after `start + steps - 1`, armed (its SITL stopped, no disarm).
         `recomputed_tau_u_N`: the disarm comes as the SITL sends the last armed step's state
         again, so that step's record is made again, disarmed, with this force (the SITL, which
         had that step's armed command, is then on the next step)."""
         self.received: list[MavlinkMessage] = []
         self.auto, self.mission, self.repeat_tau_u_N = auto, list(mission), repeat_tau_u_N
-        self.arms, self.recomputed_tau_u_N = arms, recomputed_tau_u_N
+        self.arms, self.recomputed_tau_u_N, self.disarms = arms, recomputed_tau_u_N, disarms
         self.flying = False
         super().__init__(**kwargs)  # type: ignore[arg-type]
         self._say_constants()
@@ -213,7 +215,10 @@ class WatchedVehicle(FakeVehicle):
 
     def _second_half(self) -> None:
         self.flying = False
-        self._fly(range(self.auto + 5, self.end + (self.recomputed_tau_u_N is None)))
+        self._fly(range(self.auto + 5, self.end + (self.recomputed_tau_u_N is None
+                                                   and self.disarms)))
+        if not self.disarms:
+            return
         self.armed, self.mode = False, MODE_MANUAL
         self._say(self._heartbeat())
         if self.recomputed_tau_u_N is not None:

@@ -153,6 +153,16 @@ def test_a_flights_newest_step_waits_until_a_later_one_or_its_disarmed_record(
     assert run.expected_steps == 3
 
 
+def test_max_seconds_ends_a_flight_under_way_with_its_recording_complete(
+        tmp_path: Path) -> None:
+    vehicle = watched(disarms=False)  # armed to END - 1, then silent steps (no disarm)
+    began = time.monotonic()
+    summary = observe(vehicle, tmp_path / "cut.rrd", max_seconds=1.0)
+    assert time.monotonic() - began >= 1.0
+    assert summary["steps"] == summary["telemetry_samples"] == END - START
+    assert_only_reads(vehicle)
+
+
 def test_a_vehicle_nobody_arms_ends_at_max_seconds_with_no_flight(tmp_path: Path) -> None:
     vehicle = watched(arms=False)
     began = time.monotonic()
