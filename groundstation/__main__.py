@@ -112,16 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "mission")
     run.add_argument("--connect", **connect)
     run.add_argument("--signing-key-file", **signing)
-    rec = sub.add_parser("record", help="record a flight another ground station flies")
-    rec.add_argument("--out", required=True, type=Path)
-    rec.add_argument("--json", action="store_true")
-    rec.add_argument("--listen", **listen)
-    rec.add_argument("--instance", **instance)
-    rec.add_argument("--vehicle", default="unknown", help="the vehicle's label in the summary")
-    rec.add_argument("--max-seconds", type=positive_seconds("--max-seconds"), metavar="S",
-                     help="stop after S seconds of wall time, the recording complete up to there")
-    rec.add_argument("--connect", **connect)
-    rec.add_argument("--signing-key-file", **signing)
+    _add_record(sub.add_parser("record", help="record a flight another ground station flies"),
+                {"--listen": listen, "--instance": instance, "--connect": connect,
+                 "--signing-key-file": signing})
     rep = sub.add_parser("report", help="summaries of recordings")
     rep.add_argument("files", nargs="+", type=Path)
     rep.add_argument("--json", action="store_true")
@@ -156,6 +149,17 @@ def build_parser() -> argparse.ArgumentParser:
                        help="SPEC.toml --out-dir DIR [--format csv] [--scheduler ...]")
     add_verbosity_flags(p)
     return p
+
+
+def _add_record(rec: argparse.ArgumentParser, shared: dict[str, dict[str, object]]) -> None:
+    """`record`'s options; `shared`: those spelled as the other commands' are."""
+    rec.add_argument("--out", required=True, type=Path)
+    rec.add_argument("--json", action="store_true")
+    rec.add_argument("--vehicle", default="unknown", help="the vehicle's label in the summary")
+    rec.add_argument("--max-seconds", type=positive_seconds("--max-seconds"), metavar="S",
+                     help="stop after S seconds of wall time, the recording complete up to there")
+    for flag, spec in shared.items():
+        rec.add_argument(flag, **spec)
 
 
 def sweep(argv: Sequence[str]) -> int:
