@@ -1,21 +1,24 @@
-"""One mission's recording as the vehicle's messages arrive: which samples are the mission's,
-and each, in step order, a row of the recording.
+"""One mission's (or one flight's) recording as the vehicle's messages arrive: which samples
+are the mission's, and each, in step order, a row of the recording.
 
 `MissionRun` only routes a message to the part whose job it is:
 
 - `VehicleFacts`: what the vehicle says of itself (model constants, NED origin, RX counters).
 - `CriticalWatch`: whether it says it cannot fly on (HEARTBEAT CRITICAL), and why (STATUSTEXT).
-- `MissionBounds`: which steps are the mission's (from its arming to its completion).
+- its bounds (`groundstation.run_bounds`): which steps are the mission's (from its arming to
+  its completion, `MissionBounds`), or the flight's (from the arming to the disarming, as the
+  onboard log holds them, `FlightBounds`: a flight another ground station flies).
 - `ReorderBuffer`: the samples not yet recorded, put in step order; a gap is given up once the
   newest sample is REORDER_WINDOW_STEPS on, never filled in.
 - `SummaryInputs`: what the summary needs of every recorded step.
 
 A sample that never arrives is a gap: the recording's run/info says how many
-(`telemetry_lost`); duplicates are recorded once. A record that cannot be one of the vehicle's
-steps (its step not a whole number in 0 .. 2^24, float32's exact integers, or its time_usec not
-step x DT_US, as the lockstep stamps every record, or beyond the recording's timeline) is
-refused (`SampleError`) before it touches the run: one garbled or forged frame must not move
-the reorder window and lose the recording.
+(`telemetry_lost`); duplicates are recorded once, the step's last record up to the run's end
+(the one a reader of the onboard log, which writes each, keeps). A record that cannot be one
+of the vehicle's steps (its step not a whole number in 0 .. 2^24, float32's exact integers, or
+its time_usec not step x DT_US, as the lockstep stamps every record, or beyond the recording's
+timeline) is refused (`SampleError`) before it touches the run: one garbled or forged frame
+must not move the reorder window and lose the recording.
 """
 
 from __future__ import annotations
@@ -29,11 +32,11 @@ import numpy as np
 from analysis.summary import INPUTS, summarize
 from groundstation.interrupts import uninterrupted
 from groundstation.recording import Recorder
+from groundstation.run_bounds import MissionBounds, StepBounds
 from groundstation.statustext import TextJoiner
 from wire.codec import MavlinkMessage, decode_char_field, mavlink
 from wire.geo import DEGE7, GeoOrigin
 from wire.messages import DT_NAME
-from wire.modes import MODE_AUTO
 from wire.planner import ARRIVAL_TOLERANCE_S, MissionPlan
 from wire.records import MODEL_CONSTANT_NAMES, RX_BAD, RX_DROP, RX_SIGN, TELEMETRY, TRUTH
 
@@ -45,7 +48,6 @@ VEHICLE_RX_NAMES = (RX_BAD, RX_DROP, RX_SIGN)
 _SENT_AS = {**dict.fromkeys(MODEL_CONSTANT_NAMES, "NAMED_VALUE_FLOAT"),
             **dict.fromkeys((DT_NAME, *VEHICLE_RX_NAMES), "NAMED_VALUE_INT")}
 CRITICAL_TEXT_WAIT_S = 0.5  # after a CRITICAL HEARTBEAT, for the STATUSTEXT that says why
-_RUNNING = (mavlink.MISSION_STATE_ACTIVE, mavlink.MISSION_STATE_COMPLETE)
 STEP_MAX = 2**24  # a record's step travels as float32: whole numbers are exact up to here
 # the latest record time the recording can hold: its timeline counts int64 nanoseconds, and 2^53
 # us (285 years) is within them whatever the rounding
@@ -145,50 +147,6 @@ class CriticalWatch:
         return self.text
 
 
-class MissionBounds:
-    """Which steps are the mission's: from the arming step in AUTO to the step at which the
-    autopilot reports the mission complete."""
-
-    def __init__(self) -> None:
-        # a start is only taken at or after the last step seen before our own arm command:
-        # samples of an earlier mission may still be in flight
-        self.earliest_start: int | None = None
-        self.start_step: int | None = None
-        self.end_step: int | None = None
-        # steps from start to end by the mission's plan: the end when its first COMPLETE sample
-        # was lost (a later one is what arrives)
-        self.mission_steps: int | None = None
-        self.last_active = -1  # the newest step seen with the mission running
-
-    def start_of(self, sample: Mapping[str, float], step: int, dt_us: float) -> int | None:
-        """The mission's first step, if `sample` shows our mission running; its own step may be
-        later (the first sample lost): the mission time in every sample says where it began."""
-        if self.earliest_start is None or step < self.earliest_start:
-            return None
-        if not (sample["armed"] and sample["mode"] == MODE_AUTO
-                and sample["mission_state"] in _RUNNING):
-            return None
-        start = step - (round(sample["mission_time_s"] * 1e6 / dt_us) if dt_us else 0)
-        return None if start < self.earliest_start else start
-
-    def complete_at(self, step: int) -> None:
-        """A sample of the complete mission: the end is at it or, when that sample is not the
-        first complete one (lost), where the plan puts the end, after every running one."""
-        assert self.start_step is not None
-        end = step if self.end_step is None else min(self.end_step, step)
-        if self.mission_steps is not None:
-            end = min(end, max(self.start_step + self.mission_steps, self.last_active + 1))
-        self.end_step = end
-
-    def expected_steps(self, last_recorded: int | None) -> int:
-        """The mission's steps: to its end, or (a run ended early) to the newest recorded."""
-        if self.start_step is None:
-            return 0
-        end = self.end_step if self.end_step is not None else (
-            last_recorded + 1 if last_recorded is not None else self.start_step)
-        return end - self.start_step
-
-
 class ReorderBuffer:
     """The mission's samples not yet recorded (and their truth, when recorded), released in
     step order: a missing step is waited for until REORDER_WINDOW_STEPS later ones arrived (or
@@ -209,11 +167,14 @@ class ReorderBuffer:
         for late in [k for k in self.pending if k >= end_step]:
             del self.pending[late]
 
-    def release(self, final: bool) -> Iterator[tuple[int, dict[str, float],
-                                                     dict[str, float] | None]]:
+    def release(self, final: bool, held: int | None = None) -> Iterator[
+            tuple[int, dict[str, float], dict[str, float] | None]]:
         """(step, sample, truth) of each sample ready to record, in step order; `final`: the
-        run ends, wait for nothing. A step leaves the buffer as it is handed out."""
+        run ends, wait for nothing; `held`: from this step on, wait. A step leaves the buffer
+        as it is handed out."""
         for step in sorted(self.pending):
+            if held is not None and step >= held:
+                return
             if step != self.next_step and not (final or self.gave_up(self.next_step)):
                 return
             if self.with_truth and step not in self.truth and not final:
@@ -246,10 +207,10 @@ class MissionRun:
     """One mission's recording as the vehicle's messages arrive (the module's docstring): each
     message to the part whose job it is, and the samples, in order, into the recording."""
 
-    def __init__(self, with_truth: bool) -> None:
+    def __init__(self, with_truth: bool, bounds: StepBounds | None = None) -> None:
         self.facts = VehicleFacts()
         self.critical = CriticalWatch()
-        self.bounds = MissionBounds()
+        self.bounds = MissionBounds() if bounds is None else bounds
         self.buffer = ReorderBuffer(with_truth)
         self.recorded = SummaryInputs()
         self.t_now_s = 0.0  # the newest telemetry's simulation time, for the vehicle's texts
@@ -288,11 +249,12 @@ class MissionRun:
             bounds.start_step = buffer.next_step = start
         if step < buffer.next_step:
             return  # recorded already (a duplicate), or given up (too late)
-        if sample["mission_state"] == mavlink.MISSION_STATE_COMPLETE:
-            bounds.complete_at(step)
-        else:
-            bounds.last_active = max(bounds.last_active, step)
-            buffer.pending[step] = sample
+        ended = bounds.end_step is not None
+        if bounds.keeps(sample, step):
+            if ended:  # after the run's last record: a repeat of a step, not the run's
+                buffer.pending.setdefault(step, sample)
+            else:  # a step made again: its last record, as a reader keeps a step
+                buffer.pending[step] = sample
         if bounds.end_step is not None:
             buffer.drop_from(bounds.end_step)
 
@@ -322,11 +284,14 @@ class MissionRun:
     def commit(self, recorder: Recorder, dt_s: float, final: bool = False) -> None:
         """Log the events, and the samples the buffer releases (with their truth, when truth is
         recorded) in step order. Samples are only pending once the start step is known."""
+        bounds = self.bounds
+        held = self.newest_step if (bounds.holds_newest and bounds.end_step is None
+                                    and not final) else None
         with uninterrupted():  # a sample leaves the queue only into the recording
             while self.events:
                 t, text, level = self.events.pop(0)
                 recorder.log_event(t, text, level)
-            for step, sample, truth in self.buffer.release(final):
+            for step, sample, truth in self.buffer.release(final, held):
                 assert self.bounds.start_step is not None
                 scalars = recorder.log_record(step, sample, truth)
                 self.recorded.add(step, (step - self.bounds.start_step) * dt_s, scalars)
