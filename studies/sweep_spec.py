@@ -26,7 +26,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
@@ -41,7 +40,7 @@ from sitl.current import GaussMarkovParams
 from studies.missions import mission_file
 from studies.scenarios import Scenario, param_values, vehicle_file
 from studies.sweep_params import GAIN_KEYS, MISSION_KEYS, PARAMS
-from wire.text_file import read_text
+from wire.text_file import read_toml
 
 
 class SweepSpecError(ValueError):
@@ -169,12 +168,7 @@ def _whole(source: str, key: str, raw: object, low: int) -> int:
 
 def load_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
-    text = read_text(path, SweepSpecError, "sweep spec")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepSpecError(f"{path}: not valid TOML: {exc}") from exc
-    return spec_from_dict(data, str(path))
+    return spec_from_dict(read_toml(path, SweepSpecError, "sweep spec"), str(path))
 
 
 def spec_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec:

@@ -1,6 +1,7 @@
-"""Every loader of a user's text file (vehicle, mission, plan, parameter, sweep spec) reads it
-through `wire.text_file.read_text`: an unreadable file or a byte that is not UTF-8 is the
-loader's own error naming the file and the line, never a bare OSError or UnicodeDecodeError."""
+"""Every loader of a user's text file (vehicle, mission, plan, parameter, sweep spec, sensor
+profile) reads it through `wire.text_file.read_text`: an unreadable file or a byte that is not
+UTF-8 is the loader's own error naming the file and the line, never a bare OSError or
+UnicodeDecodeError; the TOML ones through `read_toml`, which names a file that does not parse."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from autopilot.param_file import ParamFileError, read_param_file
 from groundstation.missions import MissionFileError, load_wpl
 from groundstation.plan_file import PlanFileError, read_plan
 from studies.sweep_spec import SweepSpecError, load_spec
-from wire.errors import VehicleFileError
+from wire.errors import SensorProfileError, VehicleFileError
+from wire.sensor_profile import load_sensor_profile
 from wire.text_file import read_text
 from wire.vehicle import load_vehicle_file
 
@@ -22,7 +24,18 @@ LOADERS = [
     (read_plan, PlanFileError, "plan file"),
     (lambda p: read_param_file(p, ()), ParamFileError, "parameter file"),
     (load_spec, SweepSpecError, "sweep spec"),
+    (load_sensor_profile, SensorProfileError, "sensor profile"),
 ]
+TOML_LOADERS = [(load_vehicle_file, VehicleFileError), (load_spec, SweepSpecError),
+                (load_sensor_profile, SensorProfileError)]
+
+
+@pytest.mark.parametrize(("load", "error"), TOML_LOADERS)
+def test_toml_that_does_not_parse_is_named(tmp_path: Path, load, error) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[section\nkey = 1\n", encoding="utf-8")
+    with pytest.raises(error, match=rf"^{path}: not valid TOML: "):
+        load(path)
 
 
 @pytest.mark.parametrize(("load", "error", "what"), LOADERS)

@@ -17,13 +17,12 @@ is. Unknown keys are errors; every error names the file, the section and the key
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import MISSING, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
 from wire.errors import SensorProfileError
-from wire.text_file import read_text
+from wire.text_file import read_toml
 
 PROFILE_DIR = Path(__file__).parent / "sensor_profiles"
 MAX_RATE_HZ = 1000.0  # above any navigation sensor here; keeps the sample clock's integers small
@@ -187,11 +186,7 @@ def resolve_profile_path(name_or_path: str | Path) -> Path:
 
 def load_sensor_profile(name_or_path: str | Path) -> SensorProfile:
     path = resolve_profile_path(name_or_path)
-    text = read_text(path, SensorProfileError, "sensor profile")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SensorProfileError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path, SensorProfileError, "sensor profile")
     return profile_from_dict(data, source=str(path))
 
 

@@ -1,10 +1,12 @@
-"""A user's text file read whole: its bytes as UTF-8 text, or the caller's own error naming the
-file and what was wrong (unreadable, or the line with a byte that is not UTF-8), never a bare
-OSError or UnicodeDecodeError."""
+"""A user's text file read whole: its bytes as UTF-8 text (or as TOML), or the caller's own error
+naming the file and what was wrong (unreadable, the line with a byte that is not UTF-8, TOML that
+does not parse), never a bare OSError, UnicodeDecodeError or TOMLDecodeError."""
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
+from typing import Any
 
 
 def read_text(path: str | Path, error: type[Exception], what: str) -> str:
@@ -20,3 +22,12 @@ def read_text(path: str | Path, error: type[Exception], what: str) -> str:
         line = raw.count(b"\n", 0, exc.start) + 1
         raise error(f"{path}: line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}): "
                     f"not a {what}") from None
+
+
+def read_toml(path: str | Path, error: type[Exception], what: str) -> dict[str, Any]:
+    """The TOML table of `path` (the vehicle file, a sensor profile, a sweep spec)."""
+    text = read_text(path, error, what)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from exc

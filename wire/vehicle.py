@@ -16,7 +16,6 @@ Frames: body FRD at O, NED inertial, yaw psi from north, clockwise seen from abo
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from wire.errors import VehicleFileError
-from wire.text_file import read_text
+from wire.text_file import read_toml
 
 VEHICLE_DIR = Path(__file__).parent / "vehicles"
 
@@ -203,11 +202,7 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
 
 def load_vehicle_file(name_or_path: str | Path) -> VehicleFile:
     path = resolve_vehicle_path(name_or_path)
-    text = read_text(path, VehicleFileError, "vehicle file")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise VehicleFileError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path, VehicleFileError, "vehicle file")
     return vehicle_from_dict(data, source=str(path))
 
 
