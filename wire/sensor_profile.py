@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from wire.errors import SensorProfileError
-from wire.text_file import read_toml
+from wire.text_file import bundled_names, read_toml, resolve_bundled
 
 PROFILE_DIR = Path(__file__).parent / "sensor_profiles"
 MAX_RATE_HZ = 1000.0  # above any navigation sensor here; keeps the sample clock's integers small
@@ -168,20 +168,12 @@ _TOP_LEVEL = {"name", "description", "noise_scale"}
 
 
 def bundled_profile_names() -> list[str]:
-    return sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+    return bundled_names(PROFILE_DIR)
 
 
 def resolve_profile_path(name_or_path: str | Path) -> Path:
     """A bundled profile's name (``ropos-usbl``) or a path to the user's own file."""
-    candidate = Path(name_or_path)
-    if candidate.suffix == ".toml" or candidate.exists():
-        return candidate
-    bundled = PROFILE_DIR / f"{name_or_path}.toml"
-    if not bundled.exists():
-        known = ", ".join(bundled_profile_names())
-        raise SensorProfileError(f"unknown sensor profile {name_or_path!r}: bundled ones are "
-                                 f"{known}")
-    return bundled
+    return resolve_bundled(name_or_path, PROFILE_DIR, SensorProfileError, "sensor profile")
 
 
 def load_sensor_profile(name_or_path: str | Path) -> SensorProfile:

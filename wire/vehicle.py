@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from wire.errors import VehicleFileError
-from wire.text_file import read_toml
+from wire.text_file import bundled_names, read_toml, resolve_bundled
 
 VEHICLE_DIR = Path(__file__).parent / "vehicles"
 
@@ -173,18 +173,11 @@ _OPTIONAL: dict[str, set[str]] = {"mass": {"m32"}}
 
 def resolve_vehicle_path(name_or_path: str | Path) -> Path:
     """A bundled vehicle's name (``ropos``) or a path to the user's own file."""
-    candidate = Path(name_or_path)
-    if candidate.suffix == ".toml" or candidate.exists():
-        return candidate
-    bundled = VEHICLE_DIR / f"{name_or_path}.toml"
-    if not bundled.exists():
-        known = ", ".join(bundled_vehicle_names())
-        raise VehicleFileError(f"unknown vehicle {name_or_path!r}: bundled ones are {known}")
-    return bundled
+    return resolve_bundled(name_or_path, VEHICLE_DIR, VehicleFileError, "vehicle")
 
 
 def bundled_vehicle_names() -> list[str]:
-    return sorted(p.stem for p in VEHICLE_DIR.glob("*.toml"))
+    return bundled_names(VEHICLE_DIR)
 
 
 @dataclass(frozen=True)
