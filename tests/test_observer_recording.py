@@ -38,6 +38,7 @@ from tests.test_stock_mavproxy import (
     MAVPROXY,
     ROWS,
     Console,
+    fly_with_mavproxy,
     free_udp_port,
     poll,
     write_wpl,
@@ -45,7 +46,6 @@ from tests.test_stock_mavproxy import (
 
 # the square at 1 m/s is some 70 s of simulated time: at --speed 0 on a loaded 2-core machine
 # the SITL and the autopilot step it in well under this (tests/test_stock_mavproxy.py's bound)
-MISSION_WALL_S = 60.0
 DOWNLOAD_S = 300.0  # some 1.5 MB over LOG_DATA: 20 s at the 70 kB/s docs/usage.md measured
 
 
@@ -67,17 +67,6 @@ class Stderr:
                                      f"{self.seen.decode(errors='replace')}")
             self.seen += chunk
         return match
-
-
-def fly_with_mavproxy(console: Console, mission_file: Path) -> None:
-    console.expect(r"Detected vehicle 1:1 on link 0")
-    console.expect(r"Received \d+ parameters", timeout_s=60)
-    console.send(f"wp load {mission_file}")
-    console.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
-    console.run("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
-    console.run("mode AUTO", r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED")
-    console.expect(r"Mission complete", timeout_s=MISSION_WALL_S)
-    console.run("disarm", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
 
 
 @pytest.mark.parametrize("route", ["autopilot link", "MAVProxy --out"])

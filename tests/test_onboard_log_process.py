@@ -26,6 +26,7 @@ from tests.test_stock_mavproxy import (
     SPEED_M_S,
     SQUARE_NE_M,
     Console,
+    fly_with_mavproxy,
     free_udp_port,
     poll,
     write_wpl,
@@ -70,16 +71,9 @@ def flown(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flown]:
         try:
             console.expect("Waiting for heartbeat")
             start_autopilot(spawn, sitl_port, port, api_port, "--log-dir", str(log_dir))
-            console.expect(r"Detected vehicle 1:1 on link 0")
-            console.expect(r"Received \d+ parameters", timeout_s=60)
-            console.send(f"wp load {mission_file}")
-            console.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
-            console.run("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
-            console.run("mode AUTO", r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED")
             # a parameter changed in flight: its STATUSTEXT is one of the log's events
-            console.run("param set FS_GCS_TMO 6", r"AP: FS_GCS_TMO = 6")
-            console.expect(r"Mission complete", timeout_s=60)
-            console.run("disarm", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
+            fly_with_mavproxy(console, mission_file, lambda c: c.run(
+                "param set FS_GCS_TMO 6", r"AP: FS_GCS_TMO = 6"))
             # the writer closes the flight's file after the disarmed step, then names it
             poll(lambda: (log_dir / "00000001.rrd").exists(), CONSOLE_TIMEOUT_S,
                  "the flight's log to be closed")

@@ -115,6 +115,25 @@ class Console:
         return self.expect(pattern, timeout_s)
 
 
+MISSION_WALL_S = 60.0  # a bound on flying the square (3 legs of 20 m at SPEED_M_S)
+
+
+def fly_with_mavproxy(console: Console, mission_file: Path,
+                      in_flight: Callable[[Console], None] | None = None) -> None:
+    """What a user types to fly a mission in MAVProxy, from the vehicle's detection to the
+    disarm after "Mission complete"; `in_flight` runs once the vehicle flies AUTO."""
+    console.expect(r"Detected vehicle 1:1 on link 0")
+    console.expect(r"Received \d+ parameters", timeout_s=60)
+    console.send(f"wp load {mission_file}")
+    console.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
+    console.run("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
+    console.run("mode AUTO", r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED")
+    if in_flight is not None:
+        in_flight(console)
+    console.expect(r"Mission complete", timeout_s=MISSION_WALL_S)
+    console.run("disarm", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
+
+
 def tlog_messages(path: Path, types: list[str]) -> list:
     """The vehicle's (1, 1) messages of `types` in MAVProxy's telemetry log so far, in order
     (the log also holds what MAVProxy sent)."""
